@@ -11,6 +11,9 @@ Each run starts fresh processes, alternating between
   (`detectors.video.iter_frames`, reader thread) and the same BlazePose detector with tracking,
   nothing else;
 and reports the medians, frames/s and their ratio (target: pipeline <= 1.15 x detector only).
+`--detect-fps F ...` adds, in the same alternation, `motionet video ... --detect-fps F` runs
+(detector on every k-th frame, `detectors.stride`), and every row says its real-time factor
+(frames/s over the video's own frame rate; >= 1 is real time).
 The split by stage comes from one in-process run of the same pipeline functions the CLI calls
 (`motionet_cli.pipeline.run_video`: its StageTimings), plus a decode-only pass (`--child
 decode`) to show what decoding alone costs (in the pipeline it overlaps detection).
@@ -114,6 +117,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--weights", type=Path, default=None)
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--detect-fps", type=float, nargs="*", default=[],
+                    help="also time motionet video with --detect-fps F (each F)")
     ap.add_argument("--child", choices=["detector", "decode", "pipeline"], help=argparse.SUPPRESS)
     ap.add_argument("--out-dir", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -147,10 +152,14 @@ def main(argv: list[str] | None = None) -> int:
             return run
 
         pipe_runs, det_runs = [], []
+        stride_runs: dict[float, list[common.ChildRun]] = {f: [] for f in args.detect_fps}
         for i in range(args.runs):
             pipe_runs.append(checked(common.run_child(cli), "motionet video"))
             det_runs.append(checked(common.run_child(me + base + ["--child", "detector"]), "detector child"))
-            print(f"run {i + 1}: motionet video {pipe_runs[-1].wall_s:.1f} s, detector only {det_runs[-1].wall_s:.1f} s",
+            for f in args.detect_fps:
+                stride_runs[f].append(checked(common.run_child(cli + ["--detect-fps", str(f)]), f"--detect-fps {f}"))
+            extra = "".join(f", --detect-fps {f:g} {r[-1].wall_s:.1f} s" for f, r in stride_runs.items())
+            print(f"run {i + 1}: motionet video {pipe_runs[-1].wall_s:.1f} s, detector only {det_runs[-1].wall_s:.1f} s{extra}",
                   flush=True)
         decode = checked(common.run_child(me + base + ["--child", "decode"]), "decode child")
         split = checked(common.run_child(me + base + ["--child", "pipeline", "--weights", str(weights),
@@ -163,14 +172,17 @@ def main(argv: list[str] | None = None) -> int:
     det_wall = statistics.median(r.wall_s for r in det_runs)
     det_inner = statistics.median(r.report["detect_s"] for r in det_runs)
     ratio = pipe_wall / det_wall
-    rows = [
-        ["motionet video (whole process)", pipe_wall, frames / pipe_wall,
-         statistics.median(r.cpu_s / r.wall_s for r in pipe_runs), statistics.median(r.peak_rss_mb for r in pipe_runs)],
-        ["detector only (whole process)", det_wall, frames / det_wall,
-         statistics.median(r.cpu_s / r.wall_s for r in det_runs), statistics.median(r.peak_rss_mb for r in det_runs)],
-        ["detector only (detect() call alone)", det_inner, frames / det_inner, "", ""],
-    ]
-    table = common.print_table(["what", "wall s (median)", "frames/s", "CPU use (cores)", "peak RSS MB"], rows,
+    video_fps = common.video_fps(args.video)
+
+    def row(what: str, runs: list[common.ChildRun]) -> list:
+        wall = statistics.median(r.wall_s for r in runs)
+        return [what, wall, frames / wall, frames / wall / video_fps,
+                statistics.median(r.cpu_s / r.wall_s for r in runs), statistics.median(r.peak_rss_mb for r in runs)]
+
+    rows = [row("motionet video (whole process)", pipe_runs), row("detector only (whole process)", det_runs),
+            ["detector only (detect() call alone)", det_inner, frames / det_inner, frames / det_inner / video_fps, "", ""]]
+    rows += [row(f"motionet video --detect-fps {f:g} (whole process)", r) for f, r in stride_runs.items()]
+    table = common.print_table(["what", "wall s (median)", "frames/s", "x real time", "CPU use (cores)", "peak RSS MB"], rows,
                                title=f"{args.video.name}: {frames} frames, {args.threads} threads, {args.runs} runs")
     verdict = "meets" if ratio <= TARGET_RATIO else "MISSES"
     line = f"ratio motionet video / detector only = {ratio:.3f} ({verdict} the <= {TARGET_RATIO} target)"
@@ -196,6 +208,8 @@ def main(argv: list[str] | None = None) -> int:
         "pipeline_wall_s": [r.wall_s for r in pipe_runs], "detector_wall_s": [r.wall_s for r in det_runs],
         "detector_detect_s": [r.report["detect_s"] for r in det_runs],
         "pipeline_cpu_s": [r.cpu_s for r in pipe_runs], "detector_cpu_s": [r.cpu_s for r in det_runs],
+        "video_fps": video_fps,
+        "detect_fps_wall_s": {str(f): [r.wall_s for r in runs] for f, runs in stride_runs.items()},
         "ratio": ratio, "target_ratio": TARGET_RATIO, "decode": decode.report, "split": s,
         "tables": [table, line, split_table],
     })

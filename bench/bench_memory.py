@@ -13,6 +13,9 @@ RSS is also sampled every second, so growth within one run shows as a slope (MB 
 of video, fitted over the run's plateau, where detection runs).
 BlazePose runs at a few frames/s on 2 cores, so 10 minutes of video (18,000 frames) takes
 about an hour; the default measures 1 and 2 minutes and extrapolates to 10 from the slope.
+`--detect-fps F` passes `--detect-fps F` to `motionet video` (the detector runs on every k-th
+frame; decoding, tracking, interpolation, the network and export still see every frame), which
+makes 5- and 10-minute runs affordable; the tables say when it was used.
 Keypoints: real OpenPose keypoints (../shared/data/openpose/motionet_example_0, looped back
 and forth) of each length in --keypoint-minutes at 30 fps run through the same functions as
 `motionet keypoints` (network, world alignment, foot IK, BVH export) in a child process.
@@ -112,6 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--minutes", type=float, nargs="*", default=[1.0, 2.0])
     ap.add_argument("--keypoint-minutes", type=float, nargs="*", default=[1.0, 5.0, 10.0])
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--detect-fps", type=float, default=None, help="pass --detect-fps to motionet video")
     ap.add_argument("--weights", type=Path, default=None)
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--child", choices=["keypoints", "write-video"], help=argparse.SUPPRESS)
@@ -165,6 +169,8 @@ def main(argv: list[str] | None = None) -> int:
             write_s = time.perf_counter() - t0
             cmd = cli_command() + ["video", str(video), "-o", str(tmp / f"long_{minutes:g}.bvh"), "-q",
                                    "--threads", str(args.threads), "--weights", str(weights)]
+            if args.detect_fps is not None:
+                cmd += ["--detect-fps", str(args.detect_fps)]
             run = common.run_child(cmd, sample_every_s=1.0)
             video.unlink()
             if run.returncode != 0:
@@ -193,14 +199,15 @@ def main(argv: list[str] | None = None) -> int:
             rows.append(["10 (extrapolated)", int(10 * 60 * FPS), "", "", extrapolated, "", slope])
         tables.append(common.print_table(["minutes", "frames", "wall s", "frames/s", "peak RSS MB (wait4)",
                                           "peak VmHWM MB (sampled)", "growth MB per video minute"], rows,
-                                         title=f"motionet video on a looped 1280x720 clip, {args.threads} threads"))
+                                         title=f"motionet video on a looped 1280x720 clip, {args.threads} threads"
+                                         + (f", --detect-fps {args.detect_fps:g}" if args.detect_fps else "")))
         verdict = "meets" if max(extrapolated, longest["peak_rss_mb"]) < TARGET_MB else "MISSES"
         line = (f"10-minute estimate {extrapolated:.0f} MB ({verdict} the < {TARGET_MB:.0f} MB target); "
                 f"growth between runs {between:.1f} MB/min, within the longest run {longest['slope_mb_per_min']:.1f} MB/min")
         print(line + "\n")
         tables.append(line)
     common.write_json(args.json, {"bench": "memory", "command": common.command_line(), "machine": machine,
-                                  "threads": args.threads, "keypoints": kp_results, "video": video_results,
+                                  "threads": args.threads, "detect_fps": args.detect_fps, "keypoints": kp_results, "video": video_results,
                                   "target_mb": TARGET_MB, "tables": tables})
     return 0
 

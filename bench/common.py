@@ -275,3 +275,14 @@ def command_line() -> str:
     script = Path(sys.argv[0]).resolve()
     shown = script.relative_to(REPO) if script.is_relative_to(REPO) else script
     return " ".join(["python", str(shown), *sys.argv[1:]])
+
+
+def video_fps(path: Path) -> float:
+    """The frame rate the video file declares (what "real time" is measured against)."""
+    import cv2
+
+    capture = cv2.VideoCapture(str(path))
+    try:
+        return float(capture.get(cv2.CAP_PROP_FPS)) or 30.0
+    finally:
+        capture.release()

@@ -26,6 +26,10 @@ class NetworkConfig:
 
     channels: int = 128
     stages: int = 2  # E_Q: each stage = parallel k=5,3,1 branches, summed, residual
+    # Stage i dilates its kernels by dilation_growth**i (VideoPose3D-style): the receptive field
+    # grows geometrically at no extra cost, which gives E_Q the longer context that resolves
+    # depth ambiguities. 1 = the paper's undilated blocks.
+    dilation_growth: int = 1
     skeleton_layers: int = 3
     dropout: float = 0.1
     disc_channels: int = 32
@@ -35,10 +39,11 @@ class NetworkConfig:
         return asdict(self)
 
 
-def conv_block(c_in: int, c_out: int, kernel: int, dropout: float) -> nn.Sequential:
+def conv_block(c_in: int, c_out: int, kernel: int, dropout: float, dilation: int = 1) -> nn.Sequential:
     """Conv1d ('same' length, edge padding) + BatchNorm + LeakyReLU + Dropout."""
     return nn.Sequential(
-        nn.Conv1d(c_in, c_out, kernel, padding=kernel // 2, padding_mode="replicate" if kernel > 1 else "zeros"),
+        nn.Conv1d(c_in, c_out, kernel, padding=(kernel // 2) * dilation, dilation=dilation,
+                  padding_mode="replicate" if kernel > 1 else "zeros"),
         nn.BatchNorm1d(c_out),
         nn.LeakyReLU(0.2),
         nn.Dropout(dropout),
@@ -91,7 +96,8 @@ class RotationEncoder(nn.Module):
         c = cfg.channels
         self.expand = conv_block(NUM_FEATURES[cfg.features] + S.NUM_BONES, c, 1, cfg.dropout)
         self.stages = nn.ModuleList(
-            nn.ModuleList(conv_block(c, c, k, cfg.dropout) for k in (5, 3, 1)) for _ in range(cfg.stages)
+            nn.ModuleList(conv_block(c, c, k, cfg.dropout, cfg.dilation_growth**i if k > 1 else 1) for k in (5, 3, 1))
+            for i in range(cfg.stages)
         )
         self.head = nn.Conv1d(c, S.NUM_ROTATED * 4 + 1 + 2, 1)
         with torch.no_grad():  # start near identity rotations
@@ -172,5 +178,5 @@ def count_parameters(module: nn.Module) -> int:
 
 def receptive_field(cfg: NetworkConfig) -> int:
     """Frames of input that influence one output frame of E_Q."""
-    return 1 + cfg.stages * 4
+    return 1 + 4 * sum(cfg.dilation_growth**i for i in range(cfg.stages))
 

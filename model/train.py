@@ -37,6 +37,7 @@ class TrainConfig:
     disc_lr: float = 2e-4
     channels: int = 128  # best accuracy per CPU-minute here (weights/README.md)
     stages: int = 2
+    dilation_growth: int = 1  # see NetworkConfig
     dropout: float = 0.1
     features: int = 2  # preprocessing version
     seed: int = 0
@@ -61,7 +62,7 @@ class TrainConfig:
         return TrainConfig(**d)
 
     def network_config(self) -> NetworkConfig:
-        return NetworkConfig(channels=self.channels, stages=self.stages, dropout=self.dropout, features=self.features)
+        return NetworkConfig(channels=self.channels, stages=self.stages, dilation_growth=self.dilation_growth, dropout=self.dropout, features=self.features)
 
 
 @dataclass(frozen=True)
@@ -322,7 +323,7 @@ class Trainer:
                 if self.step % self.steps_per_epoch == 0:
                     self._end_epoch(epoch_losses, time.perf_counter() - epoch_start, epoch_frames)
                     epoch_losses, epoch_start, epoch_frames = [], time.perf_counter(), 0
-                if self.cfg.max_minutes is not None and time.perf_counter() - start > 60 * self.cfg.max_minutes:
+                if self.cfg.max_minutes is not None and self._out_of_time(start):
                     self.reporter.message(f"time budget of {self.cfg.max_minutes:g} min reached")
                     break
         except KeyboardInterrupt:
@@ -335,6 +336,16 @@ class Trainer:
         best = self.out / "best.pt"
         return TrainResult(self.step, self.step // self.steps_per_epoch, time.perf_counter() - start,
                            self.best_val, self.out / "last.pt", best if best.exists() else None, False)
+
+    def _out_of_time(self, start: float) -> bool:
+        """Whether the --max-minutes budget is spent. Under torchrun rank 0's clock decides for
+        everyone: ranks stopping one step apart would leave the others waiting in an all-reduce."""
+        over = time.perf_counter() - start > 60 * float(self.cfg.max_minutes)
+        if self.world == 1:
+            return over
+        flag = torch.tensor([1.0 if over else 0.0])
+        torch.distributed.broadcast(flag, src=0)
+        return bool(flag.item() > 0)
 
     def sampler_last_frames(self) -> int:
         return int(self.sampler.last_frames)

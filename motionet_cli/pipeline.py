@@ -23,10 +23,11 @@ import shutil
 import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
+from detectors import stride as ST
 from detectors.keypoints import Keypoints2D
 from model import skeleton as S
 
@@ -84,6 +85,7 @@ class DetectorOptions:
     name: str = "blazepose"
     model_path: Path | None = None
     person: int | None = None
+    detect_fps: float | None = None  # run the detector at most this often; None = every frame
 
 
 @dataclass(frozen=True)
@@ -590,6 +592,10 @@ def make_detector(options: DetectorOptions) -> Detector:
     return _make(options.name, model_path=options.model_path, person=options.person)
 
 
+def _ordinal(n: int) -> str:
+    return f"{n}{'th' if 10 <= n % 100 <= 20 else {1: 'st', 2: 'nd', 3: 'rd'}.get(n % 10, 'th')}"
+
+
 def run_video(
     job: Job,
     info: VideoInfo,
@@ -598,16 +604,25 @@ def run_video(
     predictor: Predictor,
     options: PipelineOptions,
     reporter: Reporter,
+    detect_fps: float | None = None,
 ) -> PipelineResult:
     """Video file -> outputs. `info` is the VideoInfo from `check_video`, `detector` one from
-    `make_detector` (fresh per video), `person` the --person it was made with."""
+    `make_detector` (fresh per video), `person` the --person it was made with; `detect_fps`
+    runs the detector at most that often (`detectors.stride`), None on every frame."""
     from detectors.video import iter_frames
 
     t0 = time.perf_counter()
     total = int(getattr(info, "frame_count", 0) or 0)  # the container's estimate
+    stride = ST.detection_stride(info.fps, detect_fps)
+    frames = ST.EveryKth(iter_frames(job.input), stride)
     with reporter.stage(f"detecting {job.input.name}", total=total) as update:
         # Detectors report frames done, `progress(n)`; the count may overrun the estimate.
-        kp = detector.detect(iter_frames(job.input), info, lambda n: update(n, max(total, n)))
+        kp = detector.detect(frames, replace(info, fps=info.fps / stride),
+                             lambda n: update(n * stride, max(total, n * stride)))
+    if stride > 1:
+        kp = Keypoints2D(points=ST.interpolate_keypoints(kp.points, stride, frames.total), fps=info.fps,
+                         image_size=kp.image_size,
+                         source=f"{kp.source} (detected on every {_ordinal(stride)} frame, rest interpolated)")
     t1 = time.perf_counter()
     choice = getattr(detector, "last_choice", None)  # detectors.blazepose.PersonChoice, if any
 

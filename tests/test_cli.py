@@ -123,6 +123,27 @@ def test_video_file_as_first_argument(tmp_path, capsys, predictor):
     assert bvh_frames(out)[0] == 7
 
 
+def test_detect_fps_detects_every_other_frame_and_keeps_every_output_frame(tmp_path, capsys, monkeypatch):
+    seen: list[int] = []
+    p = FakePredictor()
+    install_fake_video_stack(monkeypatch, p, on_frame=seen.append)
+    clip = write_fake_video(tmp_path / "dance.mp4", 31)  # the fake video is 30 fps
+    out = tmp_path / "dance.bvh"
+    code, _, err = run(capsys, "--quiet", clip, "-o", out, "--detect-fps", "15")
+    assert code == 0, err
+    assert seen == list(range(16))  # frames 0, 2, ..., 30
+    assert p.calls[0]["frames"] == 31 and p.calls[0]["fps"] == 30.0
+    assert "every 2nd frame" in p.calls[0]["kp"].source
+    assert bvh_frames(out)[0] == 31
+
+
+def test_detect_fps_must_be_positive(tmp_path, capsys, predictor):
+    clip = write_fake_video(tmp_path / "dance.mp4", 5)
+    code, _, err = run(capsys, "--quiet", clip, "-o", tmp_path / "a.bvh", "--detect-fps", "0")
+    assert_one_line_error(code, err, "--detect-fps")
+    assert listing(tmp_path) == ["dance.mp4"]
+
+
 # ------------------------------------------------------------------------------- user errors
 
 

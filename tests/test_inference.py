@@ -33,7 +33,11 @@ def _keypoints(T=90, fps=30.0, size=(640, 480)):
     return Keypoints2D(pts, fps, size, "test")
 
 
-def test_windowed_inference_equals_single_pass(predictor, monkeypatch):
+@pytest.mark.parametrize("dilated", [False, True])
+def test_windowed_inference_equals_single_pass(predictor, monkeypatch, dilated):
+    if dilated:  # 3 stages dilated 1, 3, 9: a 53-frame receptive field, wider than the window
+        torch.manual_seed(0)
+        predictor = I.Predictor(MotioNet(NetworkConfig(channels=16, stages=3, dilation_growth=3)).eval(), source="random-init")
     kp = _keypoints(T=150)
     uv = C.pixels_to_normalised(kp.xy, kp.image_size, 800.0)
     conf = kp.confidence

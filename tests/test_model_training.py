@@ -65,8 +65,9 @@ def test_version2_features_do_not_change_with_distance():
     assert torch.allclose(near[0, 34], torch.log(rms.median()).expand(30), atol=1e-5)
 
 
-def test_network_shapes_and_invariants():
-    net = MotioNet(NetworkConfig(channels=32, stages=2)).eval()
+@pytest.mark.parametrize("dilation", [1, 3])
+def test_network_shapes_and_invariants(dilation):
+    net = MotioNet(NetworkConfig(channels=32, stages=2, dilation_growth=dilation)).eval()
     uv = torch.randn(2, 50, 17, 2) * 0.1
     conf = torch.rand(2, 50, 17)
     bones, quats, depth, logits = net(uv, conf)
@@ -85,6 +86,7 @@ def test_network_shapes_and_invariants():
     q1 = net.rotation(x, bones)[0]
     q2 = net.rotation(x2, bones)[0]
     half = receptive_field(net.config) // 2
+    assert half == 2 * (1 + dilation)  # k=5 branches reach 2 frames, then 2 * dilation
     assert not torch.allclose(q1[:, :half], q2[:, :half])
     assert torch.equal(q1[:, half + 1 :], q2[:, half + 1 :])
     assert not any(isinstance(m, torch.nn.AdaptiveAvgPool1d) for m in net.modules())

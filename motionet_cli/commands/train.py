@@ -99,6 +99,7 @@ def register(app: typer.Typer) -> None:
         lr: Annotated[float, typer.Option(help="Initial learning rate (cosine decay).")] = 1e-3,
         channels: Annotated[int, typer.Option(help="Network width (128: best accuracy per CPU-minute measured here).")] = 128,
         stages: Annotated[int, typer.Option(help="E_Q stages of parallel k=5,3,1 blocks.")] = 2,
+        dilation: Annotated[int, typer.Option(help="E_Q stage i dilates its kernels by DILATION**i (1: the paper's blocks; 3 with 3 stages sees 53 frames).")] = 1,
         seed: Annotated[int, typer.Option(help="Random seed (fixed seed = reproducible run).")] = 0,
         resume: Annotated[bool, typer.Option("--resume", help="Continue from OUT/last.pt.")] = False,
         checkpoint_every: Annotated[int, typer.Option(help="Save OUT/last.pt every N steps.")] = 50,
@@ -124,12 +125,12 @@ def register(app: typer.Typer) -> None:
         if not data_dirs:
             raise CliError("no training data: pass --data DIR (a folder of .bvh and/or .amc files)")
         val_dirs = list(val or []) if val is not None else _default_dir("val")
-        if epochs < 1 or batch_size < 1 or channels < 8:
-            raise CliError("--epochs and --batch-size must be at least 1, --channels at least 8")
+        if epochs < 1 or batch_size < 1 or channels < 8 or dilation < 1:
+            raise CliError("--epochs, --batch-size and --dilation must be at least 1, --channels at least 8")
         cfg = TrainConfig(
             data=tuple(str(p) for p in data_dirs), val=tuple(str(p) for p in val_dirs), out=str(out),
             epochs=epochs, steps_per_epoch=steps_per_epoch, batch_size=batch_size, lr=lr,
-            channels=channels, stages=stages, seed=seed, checkpoint_every=checkpoint_every,
+            channels=channels, stages=stages, dilation_growth=dilation, seed=seed, checkpoint_every=checkpoint_every,
             val_every=val_every, fps=fps, max_minutes=max_minutes,
             cache_dir=str(cache if cache is not None else out / "cache"),
         )

@@ -8,6 +8,7 @@ from typing import Annotated
 
 import typer
 
+from ..errors import CliError
 from ..progress import Reporter
 from . import (
     PERSON_HELP,
@@ -75,6 +76,9 @@ EPILOG = """\
 
   [green]motionet video dance.mp4 -o dance.bvh --preview check.mp4 --plots plots/[/]
       also a side-by-side video and plots to judge the result
+
+  [green]motionet video long_take.mp4 -o take.bvh --detect-fps 15[/]
+      detect on every 2nd frame of a 30 fps video (about twice as fast), interpolate the rest
 """
 
 
@@ -100,6 +104,10 @@ def video(
     person: Annotated[
         int | None,
         typer.Option("--person", metavar="N", help=PERSON_HELP, show_default=False, rich_help_panel=DETECT_PANEL),
+    ] = None,
+    detect_fps: Annotated[
+        float | None,
+        typer.Option("--detect-fps", metavar="FPS", help="Run the detector at most FPS times a second and interpolate the frames between (faster; default: every frame).", show_default=False, rich_help_panel=DETECT_PANEL),
     ] = None,
     save_keypoints: Annotated[
         Path | None,
@@ -128,18 +136,20 @@ def video(
     options = pipeline_options(height, focal, units, foot_ik, camera_space)
     check_person(person)
     check_threads(threads)
+    if detect_fps is not None and not detect_fps > 0:
+        raise CliError(f"--detect-fps must be positive, got {detect_fps}")
     check_input_file(detector_model, "--detector-model")
     check_input_file(weights, "--weights")
     infos = [P.check_video(p) for p in inputs]
     jobs = P.plan_jobs(inputs, output, keypoints_dir=save_keypoints, preview=preview, plots_dir=plots)
     P.set_threads(threads)
 
-    det = P.DetectorOptions(name=detector.value, model_path=detector_model, person=person)
+    det = P.DetectorOptions(name=detector.value, model_path=detector_model, person=person, detect_fps=detect_fps)
     prepared = {job.input: (info, P.make_detector(det)) for job, info in zip(jobs, infos, strict=True)}
 
     def run_one(job: P.Job, predictor: P.Predictor, reporter: Reporter) -> P.PipelineResult:
         info, made = prepared[job.input]
-        return P.run_video(job, info, made, person, predictor, options, reporter)
+        return P.run_video(job, info, made, person, predictor, options, reporter, det.detect_fps)
 
     run_jobs(jobs, run_one, weights, quiet)
 

@@ -1,0 +1,65 @@
+"""Detect on every k-th frame only, and fill the frames between by interpolation.
+
+2D detection is nearly all of `motionet video`'s time (bench/RESULTS.md), and the network runs
+at 30 frames/s (model.library.MODEL_FPS) whatever the video's rate. Running the detector at a
+lower rate (`--detect-fps`) divides its cost by the stride k; the skipped frames get keypoints
+linearly interpolated between the detections either side, so every input frame still has
+keypoints and the output keeps one frame per input frame.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Iterator
+
+import numpy as np
+
+
+def detection_stride(video_fps: float, detect_fps: float | None) -> int:
+    """Frames per detection: the smallest k with video_fps / k <= detect_fps, allowing 2 % so
+    that 29.97 or 30.5 fps video counts as 30 (1 = every frame)."""
+    if detect_fps is None or not video_fps > 0:
+        return 1
+    if not detect_fps > 0:
+        raise ValueError(f"detection rate must be positive, got {detect_fps}")
+    return max(1, math.ceil(0.98 * video_fps / detect_fps))
+
+
+class EveryKth:
+    """Iterate over every k-th item of `frames` (0, k, 2k, ...) and count all of them in `total`."""
+
+    def __init__(self, frames: Iterable, k: int):
+        if k < 1:
+            raise ValueError(f"stride must be at least 1, got {k}")
+        self._frames = frames
+        self.k = k
+        self.total = 0
+
+    def __iter__(self) -> Iterator:
+        for i, frame in enumerate(self._frames):
+            self.total = i + 1
+            if i % self.k == 0:
+                yield frame
+
+
+def interpolate_keypoints(detected: np.ndarray, k: int, total: int) -> np.ndarray:
+    """Keypoints `(n, J, 3)` (x, y, confidence) detected on frames 0, k, 2k, ... -> `(total, J, 3)`.
+
+    A joint between two detections is interpolated linearly in x, y and confidence when both
+    detections have it (confidence > 0), and is missing (all 0) otherwise. Frames after the
+    last detection (fewer than k) hold its values.
+    """
+    n = detected.shape[0]
+    if n == 0:
+        return np.zeros((total,) + detected.shape[1:])
+    if total > n * k or total <= (n - 1) * k:
+        raise ValueError(f"{n} detections every {k} frames cannot cover {total} frames")
+    t = np.arange(total)
+    i0 = np.minimum(t // k, n - 1)
+    i1 = np.minimum(i0 + 1, n - 1)
+    w = ((t - i0 * k) / k)[:, None, None]
+    w = np.where((i1 == i0)[:, None, None], 0.0, w)  # hold after the last detection
+    a, b = detected[i0], detected[i1]
+    out = (1.0 - w) * a + w * b
+    present = (a[..., 2] > 0) & ((b[..., 2] > 0) | (w[..., 0] == 0.0))
+    return np.where(present[..., None], out, 0.0)
