@@ -222,6 +222,14 @@ class Trainer:
         self.sampler.load_state_dict(obj["sampler"])
         torch.set_rng_state(obj["torch_rng"])
         random.setstate((3, tuple(obj["python_rng"]), obj["python_rng_pos"]))
+        if self.rank > 0:
+            # Only rank 0's generators are saved. The other ranks must not continue from them
+            # (they would draw the same samples as rank 0 and waste their compute), so they
+            # reseed from (seed, rank, step): exact resume for rank 0, deterministic for the rest.
+            derived = (self.cfg.seed * 1000 + self.rank) * 1_000_003 + self.step
+            self.sampler = Sampler(self.library, SamplerConfig(), seed=derived)
+            torch.manual_seed(derived)
+            random.seed(derived)
 
     @staticmethod
     def _module(m: nn.Module) -> nn.Module:
@@ -238,7 +246,8 @@ class Trainer:
         if not path.exists():
             return False
         obj = CK.load_dict(path, expected=(CK.FORMAT,))
-        if {"features": 1, **obj["network_config"]} != self.cfg.network_config().to_dict():
+        stored = NetworkConfig(**{"features": 1, **obj["network_config"]})  # older files lack newer fields
+        if stored.to_dict() != self.cfg.network_config().to_dict():
             from .errors import InputError
             raise InputError("checkpoint was trained with a different network configuration", path)
         self.load(obj)

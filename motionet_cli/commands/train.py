@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -134,7 +135,8 @@ def register(app: typer.Typer) -> None:
             val_every=val_every, fps=fps, max_minutes=max_minutes,
             cache_dir=str(cache if cache is not None else out / "cache"),
         )
-        reporter = _RichTrainReporter(quiet)
+        # Under torchrun only rank 0 reports (the others train the same model in lock step).
+        reporter = _RichTrainReporter(quiet or int(os.environ.get("RANK", "0")) > 0)
         try:
             trainer = Trainer(cfg, reporter)
             result = trainer.fit(resume=resume)
