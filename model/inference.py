@@ -66,13 +66,30 @@ def resample_quaternions(q: np.ndarray, src_fps: float, num_out: int, dst_fps: f
     return out / np.linalg.norm(out, axis=-1, keepdims=True)
 
 
+def average_with_mirrored(direct: tuple, mirrored: tuple) -> tuple:
+    """Average network outputs `(bones, quats, depth, contacts)` with those for the mirrored
+    input, mapped back: rotated joints swapped with their partners and (w, x, y, z) ->
+    (w, x, -y, -z), contacts (right, left) swapped. Quaternions are sign-aligned, then
+    averaged and renormalised (for two nearby rotations this is their midpoint to well
+    under a degree)."""
+    bones_a, quats_a, depth_a, contacts_a = direct
+    bones_b, quats_b, depth_b, contacts_b = mirrored
+    back = quats_b[:, list(S.ROTATED_MIRROR)] * S.MIRROR_QUATERNION_SIGNS
+    back = np.where(np.sum(back * quats_a, axis=-1, keepdims=True) < 0, -back, back)
+    quats = quats_a + back
+    quats /= np.maximum(np.linalg.norm(quats, axis=-1, keepdims=True), 1e-12)
+    return (0.5 * (bones_a + bones_b), quats, 0.5 * (depth_a + depth_b), 0.5 * (contacts_a + contacts_b[:, ::-1]))
+
+
 class Predictor:
     """A loaded network plus what inference needs to know about it."""
 
     def __init__(self, net: MotioNet, source: str = "", metadata: dict | None = None,
-                 backend: str | None = None):
-        """backend: "torch", "onnx" or "auto"; None reads $MOTIONET_BACKEND (default "torch")."""
+                 backend: str | None = None, flip_average: bool = True):
+        """backend: "torch", "onnx" or "auto"; None reads $MOTIONET_BACKEND (default "torch").
+        flip_average: also run the mirrored clip and average (see `predict_normalised`)."""
         self.net = net.eval()
+        self.flip_average = flip_average
         self.source = source
         self.metadata = metadata or {}
         self.margin = receptive_field(net.config) + 8
@@ -100,12 +117,28 @@ class Predictor:
             raise RuntimeError(f"the onnx backend is unavailable: {self._onnx_error}") from self._onnx_error
         return self._onnx
 
-    @torch.no_grad()
     def predict_normalised(self, uv: np.ndarray, confidence: np.ndarray,
                            progress: Callable[[int, int], None] | None = None):
         """Raw network outputs for one clip at MODEL_FPS: uv `(T, 17, 2)` normalised image
         coordinates, confidence `(T, 17)` -> bones `(10,)` units, quats `(T, 12, 4)`,
-        depth `(T,)` units, contact probabilities `(T, 2)`."""
+        depth `(T,)` units, contact probabilities `(T, 2)`.
+
+        With `flip_average` the clip is also run mirrored (u -> -u, left and right swapped) and
+        the mirrored-back outputs are averaged with the direct ones: the network was trained on
+        both, and the average cancels part of its left/right-asymmetric error (test-time flip
+        augmentation, as in VideoPose3D). It doubles the network's time, a small part of the
+        pipeline's."""
+        if not self.flip_average:
+            return self._predict_once(uv, confidence, progress)
+        direct = self._predict_once(uv, confidence, None if progress is None else lambda i, n: progress(i, 2 * n))
+        mirrored_in = uv[:, list(S.MIRROR)] * np.array([-1.0, 1.0])
+        mirrored = self._predict_once(mirrored_in, confidence[:, list(S.MIRROR)],
+                                      None if progress is None else lambda i, n: progress(n + i, 2 * n))
+        return average_with_mirrored(direct, mirrored)
+
+    @torch.no_grad()
+    def _predict_once(self, uv: np.ndarray, confidence: np.ndarray,
+                      progress: Callable[[int, int], None] | None = None):
         T = uv.shape[0]
         uv_t = torch.tensor(uv, dtype=torch.float32)[None]
         conf_t = torch.tensor(confidence, dtype=torch.float32)[None]

@@ -15,6 +15,7 @@ from . import kinematics as K
 from . import quaternion as Q
 from . import skeleton as S
 from .library import LibraryClip, MotionLibrary
+from .mocap.features import mirror_rotations
 
 _ROTATED = list(S.ROTATED_JOINTS)
 # Detectors run on a crop about 1.3 x the person's height resized to 256 px (BlazePose, RTMPose);
@@ -58,7 +59,7 @@ def mean_bone_length(bones: np.ndarray) -> np.ndarray:
 
 def mirror_clip(rotations: np.ndarray, root: np.ndarray, contacts: np.ndarray):
     """Left/right mirror across the YZ plane: joints swapped, quaternions (w, x, -y, -z), root x negated."""
-    rot = rotations[:, list(S.MIRROR)] * np.array([1.0, 1.0, -1.0, -1.0])
+    rot = mirror_rotations(rotations)
     return rot, root * np.array([-1.0, 1.0, 1.0]), contacts[:, ::-1]
 
 

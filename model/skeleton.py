@@ -47,6 +47,10 @@ END_EFFECTORS: tuple[int, ...] = tuple(j for j in range(NUM_JOINTS) if not CHILD
 ROTATED_JOINTS: tuple[int, ...] = tuple(j for j in range(NUM_JOINTS) if CHILDREN[j])
 NUM_ROTATED = len(ROTATED_JOINTS)  # 12
 FEET: tuple[int, int] = (JOINT_INDEX["right_ankle"], JOINT_INDEX["left_ankle"])
+# MIRROR restricted to ROTATED_JOINTS: position in ROTATED_JOINTS of each rotated joint's partner.
+ROTATED_MIRROR: tuple[int, ...] = tuple(ROTATED_JOINTS.index(MIRROR[j]) for j in ROTATED_JOINTS)
+# A left/right mirror (x -> -x) maps a local rotation (w, x, y, z) to (w, x, -y, -z).
+MIRROR_QUATERNION_SIGNS = np.array([1.0, 1.0, -1.0, -1.0])
 
 # Symmetric bone-length vector: one entry per bone type, shared by left and right.
 BONE_NAMES: tuple[str, ...] = (

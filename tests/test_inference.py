@@ -118,3 +118,47 @@ def test_evaluate_reports_all_metrics(predictor):
     assert report.frames == 180 and report.clips == 2
     again = evaluate(walking_library(2, 90, seed=4), predictor, seed=1)
     assert again == report  # fixed cameras and noise: reproducible
+
+
+def _mirror_outputs(out):
+    bones, quats, depth, contacts = out
+    return bones, quats[:, list(S.ROTATED_MIRROR)] * S.MIRROR_QUATERNION_SIGNS, depth, contacts[:, ::-1]
+
+
+def test_rotated_mirror_pairs_left_and_right():
+    names = [S.JOINT_NAMES[j] for j in S.ROTATED_JOINTS]
+    for i, k in enumerate(S.ROTATED_MIRROR):
+        a, b = names[i], names[k]
+        assert a.replace("left", "right") == b or a.replace("right", "left") == b or a == b
+    assert sorted(S.ROTATED_MIRROR) == list(range(S.NUM_ROTATED))
+
+
+def test_average_with_an_exact_mirror_returns_the_direct_outputs():
+    rng = np.random.default_rng(3)
+    q = rng.normal(size=(20, S.NUM_ROTATED, 4))
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    direct = (rng.random(10) + 0.5, q, rng.random(20) + 10, rng.random((20, 2)))
+    # what a perfectly mirror-equivariant network would return for the mirrored clip, with
+    # quaternion signs flipped at random (q and -q are one rotation)
+    b, mq, d, c = _mirror_outputs(direct)
+    mq = mq * np.where(rng.random((20, S.NUM_ROTATED, 1)) < 0.5, -1.0, 1.0)
+    avg = I.average_with_mirrored(direct, (b, mq, d, c))
+    for x, y in zip(avg, direct):
+        np.testing.assert_allclose(x, y, atol=1e-12)
+
+
+def test_flip_averaged_prediction_is_exactly_mirror_equivariant(predictor):
+    kp = _keypoints(T=60)
+    uv = C.pixels_to_normalised(kp.xy, kp.image_size, 800.0)
+    conf = kp.confidence
+    flipped = I.Predictor(predictor.net, flip_average=True)
+    out = flipped.predict_normalised(uv, conf)
+    out_m = flipped.predict_normalised(uv[:, list(S.MIRROR)] * np.array([-1.0, 1.0]), conf[:, list(S.MIRROR)])
+    b, q, d, c = _mirror_outputs(out_m)
+    np.testing.assert_allclose(b, out[0], atol=1e-5)
+    np.testing.assert_allclose(np.abs(np.sum(q * out[1], axis=-1)), 1.0, atol=1e-5)  # same rotations
+    np.testing.assert_allclose(d, out[2], rtol=1e-5)
+    np.testing.assert_allclose(c, out[3], atol=1e-5)
+    # and it is not what the plain network gives (the random network is not symmetric)
+    plain = I.Predictor(predictor.net, flip_average=False).predict_normalised(uv, conf)
+    assert not np.allclose(plain[1], out[1], atol=1e-3)

@@ -441,7 +441,7 @@ def mirror_rotations(rotations: np.ndarray) -> np.ndarray:
     plane is `M R M` with `M = diag(-1, 1, 1)`, i.e. (w, x, y, z) -> (w, x, -y, -z); the T-pose is
     mirror-symmetric, so joints are simply swapped with their partners."""
     rotations = np.asarray(rotations, dtype=np.float64)
-    return rotations[:, _MIRROR] * np.array([1.0, 1.0, -1.0, -1.0])
+    return rotations[:, _MIRROR] * S.MIRROR_QUATERNION_SIGNS
 
 
 # ---------------------------------------------------------------------------------------------
