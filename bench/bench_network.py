@@ -6,7 +6,9 @@
 What is timed: `model.inference.Predictor.predict_normalised` (feature making, E_S body over
 overlapping windows, max-pool, bone head, E_Q per window: the whole network stage of
 `motionet video` except the frame-rate resampling), on synthetic keypoints of T model frames
-(speed does not depend on the values). Frames/s = T / median seconds. Also:
+(speed does not depend on the values). Since inference averages each clip with its mirror
+image (one batch of two), that is two forward passes per frame; "no flip" is the single pass.
+Frames/s = T / median seconds. Also:
 - the one-off costs of the onnx backend: export + check (cold cache) and session creation
   (warm cache), and the clip length from which onnxruntime's faster passes repay the sessions;
 - E_Q/E_S window length sweep on the longest clip (WINDOW in model/inference.py);
@@ -72,11 +74,16 @@ def throughput(pt, po, lengths: list[int], runs: int, label: str) -> tuple[list[
         n = runs if T <= 10_000 else max(3, runs // 2)
         t_torch = common.time_runs(lambda: pt.predict_normalised(uv, conf), runs=n)
         t_onnx = common.time_runs(lambda: po.predict_normalised(uv, conf), runs=n)
+        pt.flip_average = False  # the single forward pass, without the mirrored clip
+        t_single = common.time_runs(lambda: pt.predict_normalised(uv, conf), runs=n)
+        pt.flip_average = True
         a, b = pt.predict_normalised(uv, conf), po.predict_normalised(uv, conf)
         diff = max(float(np.max(np.abs(x - y))) for x, y in zip(a, b))
         f_t, f_o = T / t_torch.median, T / t_onnx.median
-        rows.append([label, T, f_t, f_o, f_o / f_t, diff, "yes" if max(f_t, f_o) >= TARGET_FPS else "NO"])
+        f_single = T / t_single.median
+        rows.append([label, T, f_t, f_o, f_o / f_t, diff, "yes" if max(f_t, f_o) >= TARGET_FPS else "NO", f_single])
         results.append({"network": label, "frames": T, "torch": t_torch.to_dict(), "onnx": t_onnx.to_dict(),
+                        "torch_single_pass": t_single.to_dict(), "torch_single_pass_fps": f_single,
                         "torch_fps": f_t, "onnx_fps": f_o, "onnx_over_torch": f_o / f_t, "max_abs_diff": diff})
     return rows, results
 
@@ -164,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         all_results = results
     table = common.print_table(["network", "frames T", "torch fr/s", "onnxruntime fr/s", "onnx / torch",
-                                "max |diff|", f">= {TARGET_FPS:,} fr/s"], rows,
+                                "max |diff|", f">= {TARGET_FPS:,} fr/s", "torch fr/s, no flip"], rows,
                                title=f"Network forward, predict_normalised, {args.threads} threads")
 
     # Break-even clip length for "auto": the sessions' creation against the per-frame gain.

@@ -126,32 +126,35 @@ class Predictor:
         With `flip_average` the clip is also run mirrored (u -> -u, left and right swapped) and
         the mirrored-back outputs are averaged with the direct ones: the network was trained on
         both, and the average cancels part of its left/right-asymmetric error (test-time flip
-        augmentation, as in VideoPose3D). It doubles the network's time, a small part of the
-        pipeline's."""
+        augmentation, as in VideoPose3D). Both run as one batch of two clips."""
         if not self.flip_average:
-            return self._predict_once(uv, confidence, progress)
-        direct = self._predict_once(uv, confidence, None if progress is None else lambda i, n: progress(i, 2 * n))
-        mirrored_in = uv[:, list(S.MIRROR)] * np.array([-1.0, 1.0])
-        mirrored = self._predict_once(mirrored_in, confidence[:, list(S.MIRROR)],
-                                      None if progress is None else lambda i, n: progress(n + i, 2 * n))
-        return average_with_mirrored(direct, mirrored)
+            return tuple(a[0] for a in self._predict_batch(uv[None], confidence[None], progress))
+        # One batch of two clips: the direct one and its mirror image.
+        mirrored_uv = uv[:, list(S.MIRROR)] * np.array([-1.0, 1.0])
+        out = self._predict_batch(np.stack([uv, mirrored_uv]),
+                                  np.stack([confidence, confidence[:, list(S.MIRROR)]]), progress)
+        return average_with_mirrored(tuple(a[0] for a in out), tuple(a[1] for a in out))
 
     @torch.no_grad()
-    def _predict_once(self, uv: np.ndarray, confidence: np.ndarray,
-                      progress: Callable[[int, int], None] | None = None):
-        T = uv.shape[0]
-        uv_t = torch.tensor(uv, dtype=torch.float32)[None]
-        conf_t = torch.tensor(confidence, dtype=torch.float32)[None]
+    def _predict_batch(self, uv: np.ndarray, confidence: np.ndarray,
+                       progress: Callable[[int, int], None] | None = None):
+        """`predict_normalised` for B clips of equal length at once: `(B, T, 17, 2)`, `(B, T, 17)`
+        -> bones `(B, 10)`, quats `(B, T, 12, 4)`, depth `(B, T)`, contacts `(B, T, 2)`. Windows of
+        WINDOW frames plus a receptive-field margin keep memory flat; the result equals one pass."""
+        B, T = uv.shape[:2]
+        uv_t = torch.tensor(uv, dtype=torch.float32)
+        conf_t = torch.tensor(confidence, dtype=torch.float32)
         x = self.net.encode(uv_t, conf_t)
         onnx = self._onnx_for(T)
         if onnx is None:
             body, rotation = self.net.skeleton.body, self.net.rotation
-        else:
+        else:  # the exported graphs take one clip at a time
             def body(xw: torch.Tensor) -> torch.Tensor:
-                return torch.from_numpy(onnx.skeleton_body(xw.numpy()))
+                return torch.cat([torch.from_numpy(onnx.skeleton_body(xw[i : i + 1].numpy())) for i in range(B)])
 
             def rotation(xw: torch.Tensor, b: torch.Tensor):
-                return tuple(torch.from_numpy(a) for a in onnx.rotation(xw.numpy(), b.numpy()))
+                parts = [onnx.rotation(xw[i : i + 1].numpy(), b[i : i + 1].numpy()) for i in range(B)]
+                return tuple(torch.cat([torch.from_numpy(p[k]) for p in parts]) for k in range(3))
         self.last_backend = "torch" if onnx is None else "onnx"
         starts = list(range(0, T, WINDOW)) or [0]
         pooled = None
@@ -166,13 +169,14 @@ class Predictor:
             e = min(T, s + WINDOW)
             lo, hi = max(0, s - self.margin), min(T, e + self.margin)
             q, d, c = rotation(x[:, :, lo:hi], bones)
-            quats.append(q[0, s - lo : e - lo])
-            depth.append(d[0, s - lo : e - lo])
-            logits.append(c[0, s - lo : e - lo])
+            quats.append(q[:, s - lo : e - lo])
+            depth.append(d[:, s - lo : e - lo])
+            logits.append(c[:, s - lo : e - lo])
             if progress:
                 progress(n + 1, len(starts))
-        return (bones[0].numpy().astype(np.float64), torch.cat(quats).numpy().astype(np.float64),
-                torch.cat(depth).numpy().astype(np.float64), torch.sigmoid(torch.cat(logits)).numpy().astype(np.float64))
+        return (bones.numpy().astype(np.float64), torch.cat(quats, dim=1).numpy().astype(np.float64),
+                torch.cat(depth, dim=1).numpy().astype(np.float64),
+                torch.sigmoid(torch.cat(logits, dim=1)).numpy().astype(np.float64))
 
     def predict(self, kp: Keypoints2D, focal_px: float | None = None, height_m: float = DEFAULT_HEIGHT_M,
                 progress: Callable[[int, int], None] | None = None) -> Motion:
