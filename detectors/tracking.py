@@ -17,8 +17,9 @@ and changes size within a few frames) are then stitched end to start (`stitch_tr
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -53,6 +54,16 @@ class TrackingParams:
 
 
 DEFAULT_PARAMS = TrackingParams()
+
+
+def params_for_stride(params: TrackingParams, stride: int) -> TrackingParams:
+    """The same limits in video time when the detector runs on every `stride`-th frame only
+    (`--detect-fps`): a gap of `max_gap` video frames is fewer detections, and one detection
+    step covers `stride` frames of motion."""
+    if stride <= 1:
+        return params
+    return replace(params, max_gap=max(1, math.ceil(params.max_gap / stride)),
+                   max_centre_dist=params.max_centre_dist * stride, gap_growth=params.gap_growth * stride)
 
 
 @dataclass

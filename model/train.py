@@ -246,9 +246,13 @@ class Trainer:
         if not path.exists():
             return False
         obj = CK.load_dict(path, expected=(CK.FORMAT,))
-        stored = NetworkConfig(**{"features": 1, **obj["network_config"]})  # older files lack newer fields
+        from .errors import InputError
+
+        try:
+            stored = NetworkConfig(**{"features": 1, **obj["network_config"]})  # older files lack newer fields
+        except TypeError as exc:  # a field this version does not know
+            raise InputError(f"checkpoint has an unknown network configuration ({exc})", path) from exc
         if stored.to_dict() != self.cfg.network_config().to_dict():
-            from .errors import InputError
             raise InputError("checkpoint was trained with a different network configuration", path)
         self.load(obj)
         return True
@@ -352,7 +356,8 @@ class Trainer:
         over = time.perf_counter() - start > 60 * float(self.cfg.max_minutes)
         if self.world == 1:
             return over
-        flag = torch.tensor([1.0 if over else 0.0])
+        device = "cuda" if torch.distributed.get_backend() == "nccl" else "cpu"  # nccl moves GPU tensors only
+        flag = torch.tensor([1.0 if over else 0.0], device=device)
         torch.distributed.broadcast(flag, src=0)
         return bool(flag.item() > 0)
 

@@ -63,3 +63,15 @@ def test_frame_counts_that_do_not_match_are_refused():
         ST.interpolate_keypoints(np.ones((3, 17, 3)), 2, 9)  # 3 detections cover 5-6 frames
     with pytest.raises(ValueError):
         ST.interpolate_keypoints(np.ones((3, 17, 3)), 2, 4)
+
+
+def test_tracking_limits_are_kept_in_video_time():
+    from detectors import tracking as tr
+
+    base = tr.TrackingParams(max_gap=15, max_centre_dist=0.5, gap_growth=0.05)
+    assert tr.params_for_stride(base, 1) == base
+    two = tr.params_for_stride(base, 2)
+    assert (two.max_gap, two.max_centre_dist, two.gap_growth) == (8, 1.0, 0.1)
+    three = tr.params_for_stride(base, 3)
+    assert (three.max_gap, three.max_centre_dist, three.gap_growth) == (5, 1.5, pytest.approx(0.15))
+    assert (three.min_iou, three.max_size_ratio, three.stitch_dist) == (base.min_iou, base.max_size_ratio, base.stitch_dist)

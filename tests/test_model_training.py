@@ -215,3 +215,20 @@ def test_checkpoint_save_is_atomic(tmp_path, monkeypatch):
         CK.save_atomic({"format": CK.FORMAT, "a": torch.zeros(3)}, path)
     assert torch.equal(CK.load_dict(path)["a"], torch.ones(3))  # old file intact
     assert [p.name for p in tmp_path.iterdir()] == ["c.pt"]  # no temp files left
+
+
+def test_resume_accepts_older_configs_and_refuses_unknown_ones(tmp_path, library):
+    out = tmp_path / "run"
+    Trainer(TrainConfig(data=(), out=str(out), epochs=1, **SMALL), library=library).fit()
+    obj = torch.load(out / "last.pt", weights_only=True)
+    # a checkpoint from before NetworkConfig had dilation_growth resumes (the default is 1)
+    older = {**obj, "network_config": {k: v for k, v in obj["network_config"].items() if k != "dilation_growth"}}
+    CK.save_atomic(older, out / "last.pt")
+    again = Trainer(TrainConfig(data=(), out=str(out), epochs=2, **SMALL), library=library)
+    again.fit(resume=True)
+    assert again.step == 2 * again.steps_per_epoch
+    # one with a field this version does not know is a clear error naming the file
+    obj = torch.load(out / "last.pt", weights_only=True)
+    CK.save_atomic({**obj, "network_config": {**obj["network_config"], "experts": 4}}, out / "last.pt")
+    with pytest.raises(InputError, match="unknown network configuration"):
+        Trainer(TrainConfig(data=(), out=str(out), epochs=3, **SMALL), library=library).fit(resume=True)
