@@ -83,7 +83,8 @@ def test_random_kills_leave_no_partial_output_and_rerun_is_identical(setup, tmp_
         time.sleep(delay)
         proc.send_signal(sig)
         code, err = _wait(proc)
-        if out.exists():  # it finished before the signal, or the signal came after the rename
+        finished = out.exists()  # it finished before the signal, or the signal came after the rename
+        if finished:
             assert out.read_bytes() == setup["reference"], (sig, delay, code)
             out.unlink()
         debris = [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]
@@ -92,7 +93,9 @@ def test_random_kills_leave_no_partial_output_and_rerun_is_identical(setup, tmp_
             # Inside main() the CLI reports it in one line. Known limit: a Ctrl-C in the first
             # ~0.5 s, while Python is still importing the CLI, shows Python's own traceback
             # (exit -2); nothing has been written by then.
-            if "loading the network" in err and code != 0:
+            # A signal after the output is in place may land while the interpreter shuts down,
+            # when Python has put back the default handler (exit -2): the work is complete then.
+            if "loading the network" in err and code != 0 and not (finished and code == -signal.SIGINT):
                 assert code == 130 and err.strip().splitlines()[-1] == "motionet: interrupted", err
                 assert "Traceback" not in err
             else:
