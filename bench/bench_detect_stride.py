@@ -4,10 +4,10 @@ BlazePose on every k-th frame with the rest interpolated (`detectors.stride`).
     python bench/bench_detect_stride.py [--video ../shared/data/video/sports2d_demo.mp4]
                                         [--strides 2 3] [--threads 2] [--json FILE]
 
-For each stride the detector runs over the whole video from a fresh start (the same
-`detectors.stride.EveryKth` + `BlazePoseDetector` + `interpolate_keypoints` path as
-`motionet video --detect-fps`, tracking limits scaled to the stride). Against the
-every-frame run it reports, over the frames and joints both runs found:
+For each stride the detector runs over the whole video from a fresh start, through
+`detectors.stride.detect_strided` as `motionet video --detect-fps` does (tracking limits
+scaled to the stride). Against the every-frame run it reports, over the frames and joints
+both runs found:
 - 2D deviation in pixels and in % of the person's height (median and p90), on the
   interpolated frames only (what the stride changes most) and on all frames;
 - 3D deviation: root-relative joint positions from the shipped network, mm (median, p90),
@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -31,20 +30,14 @@ import common  # noqa: E402
 
 def detect(video: Path, stride: int):
     from detectors import stride as ST
-    from detectors import tracking as tr
     from detectors.blazepose import BlazePoseDetector
-    from detectors.keypoints import Keypoints2D
     from detectors.video import iter_frames
     from motionet_cli import pipeline as P
 
     info = P.check_video(video)
-    frames = ST.EveryKth(iter_frames(video), stride)
     t0 = time.perf_counter()
-    params = tr.params_for_stride(tr.DEFAULT_PARAMS, stride)  # as motionet_cli.pipeline.run_video does
-    kp = BlazePoseDetector(params=params).detect(frames, replace(info, fps=info.fps / stride))
-    seconds = time.perf_counter() - t0
-    points = ST.interpolate_keypoints(kp.points, stride, frames.total)
-    return Keypoints2D(points, info.fps, kp.image_size, kp.source), seconds
+    kp = ST.detect_strided(BlazePoseDetector(), iter_frames(video), info, stride)  # as run_video does
+    return kp, time.perf_counter() - t0
 
 
 def joints_3d(kp, predictor) -> np.ndarray:

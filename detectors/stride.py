@@ -10,9 +10,12 @@ keypoints and the output keeps one frame per input frame.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import replace
 
 import numpy as np
+
+from detectors.keypoints import Keypoints2D
 
 
 def detection_stride(video_fps: float, detect_fps: float | None) -> int:
@@ -63,3 +66,37 @@ def interpolate_keypoints(detected: np.ndarray, k: int, total: int) -> np.ndarra
     out = (1.0 - w) * a + w * b
     present = (a[..., 2] > 0) & ((b[..., 2] > 0) | (w[..., 0] == 0.0))
     return np.where(present[..., None], out, 0.0)
+
+
+def detect_strided(detector, frames: Iterable[np.ndarray], info, stride: int,
+                   progress: Callable[[int], None] | None = None) -> Keypoints2D:
+    """`detector.detect` on every `stride`-th of `frames`, interpolated back to every frame.
+
+    The detector's tracking limits (`params`, if it has them) are rescaled to the stride
+    (`tracking.params_for_stride`), and its `last_choice` counts are restated in video frames;
+    `progress(n)` gets the number of video frames read so far. `detector` must be this video's
+    own (it is changed). `info` is the video's VideoInfo; the detector sees fps / stride.
+    """
+    every = EveryKth(frames, stride)
+    if stride > 1 and hasattr(detector, "params"):  # tracking limits are per detection step
+        from detectors.tracking import params_for_stride
+
+        detector.params = params_for_stride(detector.params, stride)
+    kp = detector.detect(every, replace(info, fps=info.fps / stride),
+                         None if progress is None else lambda n: progress(every.total))
+    if stride == 1:
+        return kp
+    kp = Keypoints2D(points=interpolate_keypoints(kp.points, stride, every.total), fps=info.fps,
+                     image_size=kp.image_size,
+                     source=f"{kp.source} (detected on every {_ordinal(stride)} frame, rest interpolated)")
+    choice = getattr(detector, "last_choice", None)
+    if hasattr(choice, "first_frame"):  # its counts are in detections; say them in video frames
+        found = np.flatnonzero(np.any(kp.confidence > 0, axis=1))
+        detector.last_choice = replace(choice, num_frames=kp.num_frames, frames_found=len(found),
+                                       first_frame=int(found[0]) if len(found) else 0,
+                                       last_frame=int(found[-1]) if len(found) else 0)
+    return kp
+
+
+def _ordinal(n: int) -> str:
+    return f"{n}{'th' if 10 <= n % 100 <= 20 else {1: 'st', 2: 'nd', 3: 'rd'}.get(n % 10, 'th')}"

@@ -23,11 +23,9 @@ import shutil
 import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
-
-import numpy as np
 
 from detectors import stride as ST
 from detectors.keypoints import Keypoints2D
@@ -594,10 +592,6 @@ def make_detector(options: DetectorOptions) -> Detector:
     return _make(options.name, model_path=options.model_path, person=options.person)
 
 
-def _ordinal(n: int) -> str:
-    return f"{n}{'th' if 10 <= n % 100 <= 20 else {1: 'st', 2: 'nd', 3: 'rd'}.get(n % 10, 'th')}"
-
-
 def run_video(
     job: Job,
     info: VideoInfo,
@@ -616,26 +610,11 @@ def run_video(
     t0 = time.perf_counter()
     total = int(getattr(info, "frame_count", 0) or 0)  # the container's estimate
     stride = ST.detection_stride(info.fps, detect_fps)
-    frames = ST.EveryKth(iter_frames(job.input), stride)
-    if stride > 1 and hasattr(detector, "params"):  # tracking limits are per detection step
-        from detectors.tracking import params_for_stride
-
-        detector.params = params_for_stride(detector.params, stride)  # the detector is this video's own
     with reporter.stage(f"detecting {job.input.name}", total=total) as update:
-        # Detectors report detections done, `progress(n)`; frames.total is the frames read so
-        # far, which may overrun the container's estimate.
-        kp = detector.detect(frames, replace(info, fps=info.fps / stride),
-                             lambda n: update(frames.total, max(total, frames.total)))
+        # progress(n): video frames read so far, which may overrun the container's estimate.
+        kp = ST.detect_strided(detector, iter_frames(job.input), info, stride,
+                               lambda n: update(n, max(total, n)))
     choice = getattr(detector, "last_choice", None)  # detectors.blazepose.PersonChoice, if any
-    if stride > 1:
-        kp = Keypoints2D(points=ST.interpolate_keypoints(kp.points, stride, frames.total), fps=info.fps,
-                         image_size=kp.image_size,
-                         source=f"{kp.source} (detected on every {_ordinal(stride)} frame, rest interpolated)")
-        if hasattr(choice, "first_frame"):  # its counts are in detections; say them in video frames
-            found = np.flatnonzero(np.any(kp.confidence > 0, axis=1))
-            choice = replace(choice, num_frames=kp.num_frames, frames_found=len(found),
-                             first_frame=int(found[0]) if len(found) else 0,
-                             last_frame=int(found[-1]) if len(found) else 0)
     t1 = time.perf_counter()
 
     motion, report, net_s, post_s = estimate_motion(kp, predictor, options, reporter)

@@ -233,6 +233,17 @@ def _replace(doc, path, value):
     return doc
 
 
+def read_or_clean_error(folder, bad):
+    """The folder's keypoints, or None after checking that reading failed with a clean
+    InputError naming `bad` (or the folder); within 10 s either way."""
+    with time_limit(10):
+        try:
+            return OJ.read_openpose_dir(folder, fps=25.0)
+        except InputError as exc:
+            assert_input_error(exc, (bad, folder))
+            return None
+
+
 @FUZZ
 @given(data=st.data())
 def test_wrong_types_anywhere_in_the_tree(data, scratch):
@@ -245,12 +256,9 @@ def test_wrong_types_anywhere_in_the_tree(data, scratch):
     path, _ = data.draw(st.sampled_from(nodes), label="node")
     value = data.draw(json_values, label="replacement")
     bad.write_text(json.dumps(_replace(doc, path, value)))
-    with time_limit(10):
-        try:
-            kp = OJ.read_openpose_dir(folder, fps=25.0)
-        except InputError as exc:
-            assert_input_error(exc, (bad, folder))
-            return
+    kp = read_or_clean_error(folder, bad)
+    if kp is None:
+        return
     # Accepted (e.g. a number replaced by a number, or an extra ignored field): sane output.
     assert kp.points.shape[1:] == (17, 3) and np.all(np.isfinite(kp.points))
 
@@ -262,12 +270,9 @@ def test_random_bytes_file(blob, scratch):
     paths = write_folder(folder, _good_frames(frames=2))
     bad = folder / "clip_000000000002_keypoints.json"
     bad.write_bytes(blob)
-    with time_limit(10):
-        try:
-            kp = OJ.read_openpose_dir(folder, fps=25.0)
-        except InputError as exc:
-            assert_input_error(exc, (bad, folder))
-            return
+    kp = read_or_clean_error(folder, bad)
+    if kp is None:
+        return
     assert kp.num_frames == 3 and np.all(np.isfinite(kp.points))
     assert paths  # the two good frames were read
 

@@ -70,6 +70,18 @@ def _wait(proc: subprocess.Popen, timeout: float = 120) -> tuple[int, str]:
     return proc.returncode, err
 
 
+def _signal_when_ready(proc: subprocess.Popen, sig: int) -> tuple[int, str]:
+    """Send `sig` once the child prints READY on stderr; its exit code and whole stderr."""
+    lines = []
+    for line in proc.stderr:
+        lines.append(line)
+        if line.strip() == "READY":
+            break
+    proc.send_signal(sig)
+    code, rest = _wait(proc)
+    return code, "".join(lines) + rest
+
+
 @pytest.mark.slow
 def test_random_kills_leave_no_partial_output_and_rerun_is_identical(setup, tmp_path):
     rng = random.Random(1234)
@@ -135,14 +147,7 @@ def test_kill_while_writing_outputs(setup, tmp_path, sig):
     args = keypoints_cmd(setup["folder"], outs[0], setup["weights"])[3:] + ["-o", str(outs[1])]
     proc = subprocess.Popen(preexec_fn=default_sigint, args=_child_script(SLOW_EXPORT_CHILD) + args, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True, env=ENV, cwd=REPO)
-    lines = []
-    for line in proc.stderr:
-        lines.append(line)
-        if line.strip() == "READY":
-            break
-    proc.send_signal(sig)
-    code, rest = _wait(proc)
-    err = "".join(lines) + rest
+    code, err = _signal_when_ready(proc, sig)
     assert not any(o.exists() for o in outs), err
     assert not (tmp_path / "walk.json").exists()  # the NPZ's sidecar neither
     leftovers = [p.name for p in tmp_path.iterdir()]
@@ -189,14 +194,7 @@ def test_kill_motionet_video_during_decoding(tmp_path, sig):
     proc = subprocess.Popen(preexec_fn=default_sigint, args=_child_script(SLOW_DETECTOR_CHILD.format(tests=str(TESTS)))
                             + ["video", str(clip), "-o", str(out), "--save-keypoints", str(kp)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=ENV, cwd=REPO)
-    lines = []
-    for line in proc.stderr:
-        lines.append(line)
-        if line.strip() == "READY":
-            break
-    proc.send_signal(sig)
-    code, rest = _wait(proc)
-    err = "".join(lines) + rest
+    code, err = _signal_when_ready(proc, sig)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["clip.mp4"], err  # nothing at all was written
     if sig == signal.SIGINT:
         assert code == 130 and err.strip().splitlines()[-1] == "motionet: interrupted" and "Traceback" not in err, err
