@@ -46,6 +46,7 @@ class EvaluationReport:
     clips: int
     frames: int
     weights: str
+    refined: bool  # the predictor fitted its output to the 2D (model.refine)
     clean: Metrics
     noisy: Metrics
 
@@ -142,6 +143,7 @@ def evaluate(library: MotionLibrary, predictor: Predictor, seed: int = 2020,
         results[clean] = _combine(parts)
     return EvaluationReport(
         clips=len(library.clips), frames=library.num_frames, weights=predictor.source,
+        refined=getattr(predictor, "refine", None) is not None,
         clean=results[True], noisy=results[False],
     )
 

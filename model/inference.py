@@ -5,6 +5,10 @@ only each window's interior: E_S max-pools its features over all windows (one sk
 whole clip), then E_Q runs window by window with that skeleton. The result equals a single pass
 over the whole clip (no seams) while memory stays bounded.
 
+After the network (and its mirrored twin) the clip is fitted to its own 2D keypoints
+(`model.refine`, on by default, `refine=None` to skip): a test-time optimisation of rotations,
+root depth and bone proportions that starts from, and is held near, the network's answer.
+
 Backends: the two convolutional graphs (E_S body, E_Q) run in torch (the default) or, through
 `model.onnx_backend`, in onnxruntime (same windows, same numbers to 1e-4); `backend=` or
 `MOTIONET_BACKEND=torch|onnx|auto` chooses. On 2 CPU cores this windowed pass runs as fast in
@@ -34,6 +38,7 @@ from .library import MODEL_FPS
 from .motion import Motion
 from .quaternion import np_qcontinuous
 from .network import MotioNet, receptive_field
+from .refine import RefineConfig, RefinedMotion, refine_to_keypoints
 
 DEFAULT_HEIGHT_M = 1.75
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[1] / "weights" / "motionet_default.pt"
@@ -85,11 +90,15 @@ class Predictor:
     """A loaded network plus what inference needs to know about it."""
 
     def __init__(self, net: MotioNet, source: str = "", metadata: dict | None = None,
-                 backend: str | None = None, flip_average: bool = True):
+                 backend: str | None = None, flip_average: bool = True,
+                 refine: RefineConfig | None = RefineConfig()):
         """backend: "torch", "onnx" or "auto"; None reads $MOTIONET_BACKEND (default "torch").
-        flip_average: also run the mirrored clip and average (see `predict_normalised`)."""
+        flip_average: also run the mirrored clip and average (see `predict_normalised`).
+        refine: fit the outputs to the input 2D (`model.refine`); None = network outputs only."""
         self.net = net.eval()
         self.flip_average = flip_average
+        self.refine = refine
+        self.last_refinement: RefinedMotion | None = None  # what the latest clip's fit did
         self.source = source
         self.metadata = metadata or {}
         self.margin = receptive_field(net.config) + 8
@@ -126,14 +135,30 @@ class Predictor:
         With `flip_average` the clip is also run mirrored (u -> -u, left and right swapped) and
         the mirrored-back outputs are averaged with the direct ones: the network was trained on
         both, and the average cancels part of its left/right-asymmetric error (test-time flip
-        augmentation, as in VideoPose3D). Both run as one batch of two clips."""
+        augmentation, as in VideoPose3D). Both run as one batch of two clips.
+
+        With `refine` the result is then fitted to `uv` (`model.refine.refine_to_keypoints`);
+        progress counts the network's windows and then the fit's iterations."""
+        fit = self.refine is not None and self.refine.iterations > 0
+        steps = len(range(0, uv.shape[0], WINDOW)) or 1
+        total = steps + (self.refine.iterations if fit else 0)
+        net_progress = (lambda done, _n: progress(done, total)) if progress else None
         if not self.flip_average:
-            return tuple(a[0] for a in self._predict_batch(uv[None], confidence[None], progress))
-        # One batch of two clips: the direct one and its mirror image.
-        mirrored_uv = uv[:, list(S.MIRROR)] * np.array([-1.0, 1.0])
-        out = self._predict_batch(np.stack([uv, mirrored_uv]),
-                                  np.stack([confidence, confidence[:, list(S.MIRROR)]]), progress)
-        return average_with_mirrored(tuple(a[0] for a in out), tuple(a[1] for a in out))
+            outputs = tuple(a[0] for a in self._predict_batch(uv[None], confidence[None], net_progress))
+        else:  # one batch of two clips: the direct one and its mirror image
+            mirrored_uv = uv[:, list(S.MIRROR)] * np.array([-1.0, 1.0])
+            out = self._predict_batch(np.stack([uv, mirrored_uv]),
+                                      np.stack([confidence, confidence[:, list(S.MIRROR)]]), net_progress)
+            outputs = average_with_mirrored(tuple(a[0] for a in out), tuple(a[1] for a in out))
+        self.last_refinement = None
+        if not fit:
+            return outputs
+        bones, quats, depth, contacts = outputs
+        fit_progress = (lambda done, _n: progress(steps + done, total)) if progress else None
+        with torch.enable_grad():
+            refined = refine_to_keypoints(bones, quats, depth, uv, confidence, self.refine, fit_progress)
+        self.last_refinement = refined
+        return refined.bones, refined.quats, refined.depth, contacts
 
     @torch.no_grad()
     def _predict_batch(self, uv: np.ndarray, confidence: np.ndarray,

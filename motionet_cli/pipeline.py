@@ -138,6 +138,9 @@ class MotionReport:
     foot_ik: bool
     world_alignment: WorldAlignment | None = None  # identity in camera space
     foot_ik_report: FootIKReport | None = None  # None with --no-foot-ik
+    # The fit to the 2D keypoints: mean reprojection residual before and after, in units of
+    # the clip's 2D body scale; None with --no-refine.
+    reprojection: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -421,11 +424,15 @@ def resolve_focal(focal_px: float | None, image_size: tuple[int, int]) -> tuple[
     return float(default_focal_px(image_size)), True
 
 
-def load_predictor(weights: Path | None) -> Predictor:
-    """The network, ready for `predict` (InputError for unusable weights)."""
+def load_predictor(weights: Path | None, refine: bool = True) -> Predictor:
+    """The network, ready for `predict` (InputError for unusable weights); refine=False skips
+    the fit to the 2D keypoints (`model.refine`)."""
     from model.inference import load_predictor as _load
 
-    return _load(weights)
+    predictor = _load(weights)
+    if not refine:
+        predictor.refine = None
+    return predictor
 
 
 def estimate_motion(
@@ -489,8 +496,14 @@ def estimate_motion(
         foot_ik=options.foot_ik,
         world_alignment=alignment,
         foot_ik_report=ik_report,
+        reprojection=_reprojection(predictor),
     )
     return motion, report, t1 - t0, t2 - t1
+
+
+def _reprojection(predictor: Predictor) -> tuple[float, float] | None:
+    fit = getattr(predictor, "last_refinement", None)  # test doubles may have none
+    return None if fit is None else (fit.reprojection_before, fit.reprojection_after)
 
 
 # -------------------------------------------------------------------------------------- export

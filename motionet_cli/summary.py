@@ -67,6 +67,9 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
         rows.append(("space", "world, floor at y = 0" + (f" ({how})" if how else "")))
     else:
         rows.append(("space", "camera (--camera-space)"))
+    if r.reprojection is not None:
+        before, after = (100.0 * x for x in r.reprojection)
+        rows.append(("2D fit", f"reprojection {before:.1f}% → {after:.1f}% of body size"))
     if not r.foot_ik:
         rows.append(("foot IK", "off (--no-foot-ik)"))
     else:

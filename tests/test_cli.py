@@ -335,7 +335,7 @@ def test_real_sigint_in_a_child_process(tmp_path):
         "class Slow:\n"
         "    def predict(self, kp, **kw):\n"
         "        sys.stderr.write('READY\\n'); sys.stderr.flush(); time.sleep(60)\n"
-        "P.load_predictor = lambda weights: Slow()\n"
+        "P.load_predictor = lambda weights, refine=True: Slow()\n"
         f"sys.exit(A.main(['keypoints', {str(tmp_path / 'kp')!r}, '-o', {str(tmp_path / 'a.bvh')!r}, '--fps', '30']))\n"
     )
     write_openpose_folder(tmp_path / "kp", 3)
@@ -512,3 +512,23 @@ def test_installed_entry_point(tmp_path):
                           capture_output=True, text=True, env=env, timeout=60)
     assert_one_line_error(proc.returncode, proc.stderr, str(tmp_path / "missing.mp4"))
 
+
+
+def test_refine_is_on_by_default_and_no_refine_keeps_the_network_output(tmp_path, capsys, monkeypatch):
+    """Shipped weights through `motionet keypoints`: the summary reports the 2D fit, the fit
+    moves the rotations, and --no-refine gives the raw network's."""
+    monkeypatch.setenv("COLUMNS", "200")
+    folder = write_openpose_folder(tmp_path / "kp", 30)
+    rotations = {}
+    for flag in ("--refine", "--no-refine"):
+        out = tmp_path / f"{flag.strip('-')}.npz"
+        code, stdout, err = run(capsys, "keypoints", folder, "-o", out, "--fps", "30", "--threads", "1", flag)
+        assert code == 0, err
+        assert ("2D fit" in stdout) == (flag == "--refine")
+        if flag == "--refine":
+            before, after = (float(x) for x in stdout.split("reprojection ")[1].split("% of body")[0].split("% → "))
+            assert after < before
+        with np.load(out) as z:
+            rotations[flag] = z["rotations"]
+    angle = 2 * np.arccos(np.clip(np.abs(np.sum(rotations["--refine"] * rotations["--no-refine"], axis=-1)), 0, 1))
+    assert np.degrees(angle).max() > 1.0

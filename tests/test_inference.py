@@ -21,7 +21,7 @@ from model.synthetic import walking_library
 def predictor():
     torch.manual_seed(0)
     net = MotioNet(NetworkConfig(channels=16, stages=2))
-    return I.Predictor(net.eval(), source="random-init")
+    return I.Predictor(net.eval(), source="random-init", refine=None)  # the network alone; model.refine has its own tests
 
 
 def _keypoints(T=90, fps=30.0, size=(640, 480)):
@@ -151,7 +151,7 @@ def test_flip_averaged_prediction_is_exactly_mirror_equivariant(predictor):
     kp = _keypoints(T=60)
     uv = C.pixels_to_normalised(kp.xy, kp.image_size, 800.0)
     conf = kp.confidence
-    flipped = I.Predictor(predictor.net, flip_average=True)
+    flipped = I.Predictor(predictor.net, flip_average=True, refine=None)
     out = flipped.predict_normalised(uv, conf)
     out_m = flipped.predict_normalised(uv[:, list(S.MIRROR)] * np.array([-1.0, 1.0]), conf[:, list(S.MIRROR)])
     b, q, d, c = _mirror_outputs(out_m)
@@ -160,5 +160,5 @@ def test_flip_averaged_prediction_is_exactly_mirror_equivariant(predictor):
     np.testing.assert_allclose(d, out[2], rtol=1e-5)
     np.testing.assert_allclose(c, out[3], atol=1e-5)
     # and it is not what the plain network gives (the random network is not symmetric)
-    plain = I.Predictor(predictor.net, flip_average=False).predict_normalised(uv, conf)
+    plain = I.Predictor(predictor.net, flip_average=False, refine=None).predict_normalised(uv, conf)
     assert not np.allclose(plain[1], out[1], atol=1e-3)

@@ -109,6 +109,15 @@ CameraSpaceOpt = Annotated[
         rich_help_panel=POST_PANEL,
     ),
 ]
+RefineOpt = Annotated[
+    bool,
+    typer.Option(
+        "--refine/--no-refine",
+        help="Fit the network's 3D motion to the 2D keypoints (rotations, depth, bone proportions); "
+        "--no-refine keeps the raw network output.",
+        rich_help_panel=POST_PANEL,
+    ),
+]
 WeightsOpt = Annotated[
     Path | None,
     typer.Option("--weights", metavar="FILE", help="Network weights (default: the weights shipped with motionet).", show_default=False, rich_help_panel=RUN_PANEL),
@@ -197,9 +206,11 @@ def run_jobs(
     run_one: Callable[[Job, Predictor, Reporter], PipelineResult],
     weights: Path | None,
     quiet: bool,
+    refine: bool = True,
 ) -> list[PipelineResult]:
     """Load the network once, run `run_one(job, predictor, reporter)` per job, print a summary
-    after each. The model-load time is charged to the first job's timings."""
+    after each. The model-load time is charged to the first job's timings. refine: fit the
+    network's motion to the 2D keypoints (`model.refine`)."""
     import dataclasses
     import time
 
@@ -210,7 +221,7 @@ def run_jobs(
     reporter = make_reporter(quiet)
     t0 = time.perf_counter()
     reporter.note("loading the network ...")
-    predictor = load_predictor(weights)
+    predictor = load_predictor(weights, refine=refine)
     load_s = time.perf_counter() - t0
     results = []
     for i, job in enumerate(jobs):

@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 
 from ..errors import CliError
-from . import DebugOpt, QuietOpt, ThreadsOpt, WeightsOpt, check_input_file, check_threads, effective_flags
+from . import DebugOpt, QuietOpt, RefineOpt, ThreadsOpt, WeightsOpt, check_input_file, check_threads, effective_flags
 from .train import SHARED_MOCAP
 
 EPILOG = """\
@@ -40,6 +40,7 @@ def register(app: typer.Typer) -> None:
     def evaluate(
         data: Annotated[list[Path] | None, typer.Argument(metavar="DIR...", help="Held-out mocap folders or files (default: ../shared/data/mocap/val when present).", show_default=False)] = None,
         weights: WeightsOpt = None,
+        refine: RefineOpt = True,
         as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a table.")] = False,
         seed: Annotated[int, typer.Option(help="Seed of the fixed cameras and noise.")] = 2020,
         fps: Annotated[float | None, typer.Option(help="Frame rate of AMC files when no manifest.csv gives it.", show_default=False)] = None,
@@ -69,6 +70,8 @@ def register(app: typer.Typer) -> None:
                 raise CliError("no evaluation data: pass DIR (a folder of .bvh and/or .amc files)")
             dirs = [default]
         predictor = load_predictor(weights)
+        if not refine:
+            predictor.refine = None
         library = build_library(dirs, fps=fps, cache_dir=cache)
         console = Console(stderr=True)
         from rich.progress import Progress
@@ -79,7 +82,8 @@ def register(app: typer.Typer) -> None:
         if as_json:
             typer.echo(json.dumps(report.to_dict(), indent=None, sort_keys=True))
             return
-        table = Table(title=f"{report.clips} clips, {report.frames} frames at 30 fps — {report.weights}")
+        fit = "with the 2D fit" if report.refined else "network only (--no-refine)"
+        table = Table(title=f"{report.clips} clips, {report.frames} frames at 30 fps, {fit} — {report.weights}")
         table.add_column("metric")
         table.add_column("clean 2D", justify="right")
         table.add_column("detector noise", justify="right")

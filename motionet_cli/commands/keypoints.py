@@ -25,6 +25,7 @@ from . import (
     ThreadsOpt,
     Units,
     UnitsOpt,
+    RefineOpt,
     WeightsOpt,
     check_input_file,
     check_person,
@@ -85,6 +86,7 @@ def keypoints(
     height: HeightOpt = None,
     focal: FocalOpt = None,
     units: UnitsOpt = Units.cm,
+    refine: RefineOpt = True,
     foot_ik: FootIKOpt = True,
     camera_space: CameraSpaceOpt = False,
     weights: WeightsOpt = None,
@@ -120,7 +122,7 @@ def keypoints(
     def run_one(job: P.Job, predictor: P.Predictor, reporter: Reporter) -> P.PipelineResult:
         return P.run_keypoints(job, kp, read_s, predictor, kopts, options, reporter)
 
-    run_jobs(jobs, run_one, weights, quiet)
+    run_jobs(jobs, run_one, weights, quiet, refine)
 
 
 def register(app: typer.Typer) -> None:

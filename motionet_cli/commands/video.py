@@ -22,6 +22,7 @@ from . import (
     ThreadsOpt,
     Units,
     UnitsOpt,
+    RefineOpt,
     WeightsOpt,
     check_input_file,
     check_person,
@@ -118,6 +119,7 @@ def video(
     height: HeightOpt = None,
     focal: FocalOpt = None,
     units: UnitsOpt = Units.cm,
+    refine: RefineOpt = True,
     foot_ik: FootIKOpt = True,
     camera_space: CameraSpaceOpt = False,
     weights: WeightsOpt = None,
@@ -151,7 +153,7 @@ def video(
         info, made = prepared[job.input]
         return P.run_video(job, info, made, person, predictor, options, reporter, det.detect_fps)
 
-    run_jobs(jobs, run_one, weights, quiet)
+    run_jobs(jobs, run_one, weights, quiet, refine)
 
 
 def register(app: typer.Typer) -> None:
