@@ -34,6 +34,21 @@ def tpose_offsets(bones: torch.Tensor) -> torch.Tensor:
     return lengths[..., None] * _DIRECTIONS.to(bones)
 
 
+def _levels() -> tuple[tuple[int, ...], ...]:
+    """Non-root joints grouped by tree depth: every joint's parent is in an earlier group."""
+    depth = [0] * S.NUM_JOINTS
+    for j in range(1, S.NUM_JOINTS):
+        depth[j] = depth[S.PARENTS[j]] + 1
+    return tuple(tuple(j for j in range(S.NUM_JOINTS) if depth[j] == d) for d in range(1, max(depth) + 1))
+
+
+# FK walks the 5 depth levels, each as one batched rotate/multiply over its joints, instead of
+# 16 joints one by one: a third of the torch ops, which is what a small clip's backward pass
+# (training steps, model.refine's iterations) pays for on a CPU.
+_LEVELS = _levels()
+_LEVEL_PARENTS = tuple(tuple(S.PARENTS[j] for j in level) for level in _LEVELS)
+
+
 def forward_kinematics(
     bones: torch.Tensor,
     local_rotations: torch.Tensor,
@@ -47,15 +62,20 @@ def forward_kinematics(
     Units follow `bones`.
     """
     offsets = tpose_offsets(bones)[..., None, :, :]  # (..., 1, 17, 3)
-    globals_: list[torch.Tensor] = [local_rotations[..., 0, :]]
-    positions: list[torch.Tensor] = [
-        root_positions if root_positions is not None
-        else torch.zeros(local_rotations.shape[:-2] + (3,), dtype=bones.dtype, device=bones.device)
-    ]
-    for j in range(1, S.NUM_JOINTS):
-        p = S.PARENTS[j]
-        positions.append(positions[p] + Q.qrotate(globals_[p], offsets[..., j, :]))
-        globals_.append(Q.qmul(globals_[p], local_rotations[..., j, :]))
+    globals_: list[torch.Tensor | None] = [None] * S.NUM_JOINTS
+    positions: list[torch.Tensor | None] = [None] * S.NUM_JOINTS
+    globals_[0] = local_rotations[..., 0, :]
+    positions[0] = (root_positions if root_positions is not None
+                    else torch.zeros(local_rotations.shape[:-2] + (3,), dtype=bones.dtype, device=bones.device))
+    for level, parents in zip(_LEVELS, _LEVEL_PARENTS):
+        parent_rot = torch.stack([globals_[p] for p in parents], dim=-2)  # (..., T, n, 4)
+        parent_pos = torch.stack([positions[p] for p in parents], dim=-2)
+        idx = list(level)
+        pos = parent_pos + Q.qrotate(parent_rot, offsets[..., idx, :])
+        rot = Q.qmul(parent_rot, local_rotations[..., idx, :])
+        for k, j in enumerate(level):
+            positions[j] = pos[..., k, :]
+            globals_[j] = rot[..., k, :]
     return torch.stack(positions, dim=-2)
 
 
