@@ -11,6 +11,8 @@ Each run starts fresh processes, alternating between
   (`detectors.video.iter_frames`, reader thread) and the same BlazePose detector with tracking,
   nothing else;
 and reports the medians, frames/s and their ratio (target: pipeline <= 1.15 x detector only).
+`motionet video ... --no-refine` runs too, in the same alternation, to show what the test-time
+fit to the 2D keypoints (`model.refine`, on by default) costs.
 `--detect-fps F ...` adds, in the same alternation, `motionet video ... --detect-fps F` runs
 (detector on every k-th frame, `detectors.stride`), and every row says its real-time factor
 (frames/s over the video's own frame rate; >= 1 is real time).
@@ -151,15 +153,17 @@ def main(argv: list[str] | None = None) -> int:
                 raise SystemExit(f"{what} failed (exit {run.returncode}):\n{run.stderr_tail}")
             return run
 
-        pipe_runs, det_runs = [], []
+        pipe_runs, det_runs, raw_runs = [], [], []
         stride_runs: dict[float, list[common.ChildRun]] = {f: [] for f in args.detect_fps}
         for i in range(args.runs):
             pipe_runs.append(checked(common.run_child(cli), "motionet video"))
             det_runs.append(checked(common.run_child(me + base + ["--child", "detector"]), "detector child"))
+            raw_runs.append(checked(common.run_child(cli + ["--no-refine"]), "--no-refine"))
             for f in args.detect_fps:
                 stride_runs[f].append(checked(common.run_child(cli + ["--detect-fps", str(f)]), f"--detect-fps {f}"))
             extra = "".join(f", --detect-fps {f:g} {r[-1].wall_s:.1f} s" for f, r in stride_runs.items())
-            print(f"run {i + 1}: motionet video {pipe_runs[-1].wall_s:.1f} s, detector only {det_runs[-1].wall_s:.1f} s{extra}",
+            print(f"run {i + 1}: motionet video {pipe_runs[-1].wall_s:.1f} s, detector only {det_runs[-1].wall_s:.1f} s, "
+                  f"--no-refine {raw_runs[-1].wall_s:.1f} s{extra}",
                   flush=True)
         decode = checked(common.run_child(me + base + ["--child", "decode"]), "decode child")
         split = checked(common.run_child(me + base + ["--child", "pipeline", "--weights", str(weights),
@@ -180,7 +184,8 @@ def main(argv: list[str] | None = None) -> int:
                 statistics.median(r.cpu_s / r.wall_s for r in runs), statistics.median(r.peak_rss_mb for r in runs)]
 
     rows = [row("motionet video (whole process)", pipe_runs), row("detector only (whole process)", det_runs),
-            ["detector only (detect() call alone)", det_inner, frames / det_inner, frames / det_inner / video_fps, "", ""]]
+            ["detector only (detect() call alone)", det_inner, frames / det_inner, frames / det_inner / video_fps, "", ""],
+            row("motionet video --no-refine (whole process)", raw_runs)]
     rows += [row(f"motionet video --detect-fps {f:g} (whole process)", r) for f, r in stride_runs.items()]
     table = common.print_table(["what", "wall s (median)", "frames/s", "x real time", "CPU use (cores)", "peak RSS MB"], rows,
                                title=f"{args.video.name}: {frames} frames, {args.threads} threads, {args.runs} runs")
@@ -195,7 +200,7 @@ def main(argv: list[str] | None = None) -> int:
          decode.report["decode_s"] / pipe_wall],
         ["keypoints: decode + BlazePose + tracking", s["keypoints_s"], s["keypoints_s"] / pipe_wall],
         ["network load", s["load_s"], s["load_s"] / pipe_wall],
-        [f"network ({s['backend']})", s["network_s"], s["network_s"] / pipe_wall],
+        [f"network ({s['backend']}) + 2D fit", s["network_s"], s["network_s"] / pipe_wall],
         ["post-processing (world, foot IK)", s["postprocess_s"], s["postprocess_s"] / pipe_wall],
         ["export (BVH)", s["export_s"], s["export_s"] / pipe_wall],
         ["process start + imports (CLI wall - in-process total)", pipe_extra, pipe_extra / pipe_wall],
@@ -207,6 +212,7 @@ def main(argv: list[str] | None = None) -> int:
         "frames": frames, "threads": args.threads, "weights": str(weights),
         "pipeline_wall_s": [r.wall_s for r in pipe_runs], "detector_wall_s": [r.wall_s for r in det_runs],
         "detector_detect_s": [r.report["detect_s"] for r in det_runs],
+        "no_refine_wall_s": [r.wall_s for r in raw_runs],
         "pipeline_cpu_s": [r.cpu_s for r in pipe_runs], "detector_cpu_s": [r.cpu_s for r in det_runs],
         "video_fps": video_fps,
         "detect_fps_wall_s": {str(f): [r.wall_s for r in runs] for f, runs in stride_runs.items()},

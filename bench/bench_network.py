@@ -13,6 +13,8 @@ Frames/s = T / median seconds. Also:
   (warm cache), and the clip length from which onnxruntime's faster passes repay the sessions;
 - E_Q/E_S window length sweep on the longest clip (WINDOW in model/inference.py);
 - torch with the equal-length windows stacked into batches (is batching windows a gain?).
+The test-time fit to the 2D keypoints that follows the network in `motionet video` (`model.refine`)
+is switched off here (it is not the network) and timed by bench_refine.py.
 Weights: --weights, else weights/motionet_default.pt, else runs/default/last.pt, else a
 random-init network of the default size (256 channels, 2 stages): the speed is the same.
 Target (issue "Performance"): >= 20,000 frames/s.
@@ -59,11 +61,12 @@ def load(weights: Path | None, backend: str):
 
     if weights is not None:
         pred = I.load_predictor(weights, backend=backend)
+        pred.refine = None  # the network alone (bench_refine.py times the fit)
         cfg = pred.net.config
         return pred, f"{weights.name} ({cfg.channels} ch x {cfg.stages} stages)"
     torch.manual_seed(0)
-    return I.Predictor(MotioNet(NetworkConfig(channels=256, stages=2)), source="random-init", backend=backend), \
-        "random init (256 ch x 2 stages)"
+    return I.Predictor(MotioNet(NetworkConfig(channels=256, stages=2)), source="random-init", backend=backend,
+                       refine=None), "random init (256 ch x 2 stages)"
 
 
 def throughput(pt, po, lengths: list[int], runs: int, label: str) -> tuple[list[list], list[dict]]:

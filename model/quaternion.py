@@ -44,9 +44,8 @@ def qconj(q: torch.Tensor) -> torch.Tensor:
 
 def qrotate(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     """Rotate vectors `v (..., 3)` by unit quaternions `q (..., 4)` (broadcasting)."""
-    shape = torch.broadcast_shapes(q.shape[:-1], v.shape[:-1])
-    q = q.expand(shape + (4,))
-    v = v.expand(shape + (3,))
+    # linalg.cross broadcasts the leading axes itself (torch.broadcast_shapes would cost a
+    # 0.4 s lazy import on its first call: a visible share of a short clip's 2D fit).
     w, u = q[..., :1], q[..., 1:]
     t = 2.0 * torch.linalg.cross(u, v)
     return v + w * t + torch.linalg.cross(u, t)

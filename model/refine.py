@@ -108,6 +108,31 @@ def _problem(bones, quats, depth, uv, conf, root_uv, scale) -> _Problem:
     return _Problem(bones, quats, depth, uv, root_uv, conf / conf.sum().clamp_min(1e-6), scale)
 
 
+class _Adam:
+    """Adam (Kingma & Ba 2015, the defaults of torch.optim.Adam) on a few tensors. Written here
+    because constructing torch.optim.Adam imports torch._dynamo, 1.6 s on this machine: more
+    than the whole fit of a short clip. Tested against torch.optim.Adam."""
+
+    def __init__(self, params: list[torch.Tensor], lr: float, betas=(0.9, 0.999), eps: float = 1e-8):
+        self.params, self.lr, self.betas, self.eps, self.steps = params, lr, betas, eps, 0
+        self.m = [torch.zeros_like(x) for x in params]
+        self.v = [torch.zeros_like(x) for x in params]
+
+    @torch.no_grad()
+    def step(self) -> None:
+        b1, b2 = self.betas
+        self.steps += 1
+        step_size = self.lr / (1 - b1**self.steps)
+        bias2 = (1 - b2**self.steps) ** 0.5
+        for x, m, v in zip(self.params, self.m, self.v):
+            if x.grad is None:
+                continue
+            m.mul_(b1).add_(x.grad, alpha=1 - b1)
+            v.mul_(b2).addcmul_(x.grad, x.grad, value=1 - b2)
+            x.addcdiv_(m, v.sqrt().div_(bias2).add_(self.eps), value=-step_size)
+            x.grad = None
+
+
 def _fit(p: _Problem, c: RefineConfig, fit_bones: bool, progress: Callable[[int], None] | None):
     """Adam on the offsets; returns fitted (bones, unit quats, depth) tensors."""
     T = p.quats.shape[0]
@@ -116,7 +141,7 @@ def _fit(p: _Problem, c: RefineConfig, fit_bones: bool, progress: Callable[[int]
     log_depth_clip = torch.zeros(1, requires_grad=True)
     log_bones = torch.zeros(p.bones.shape[-1], requires_grad=fit_bones)
     params = [rot_offset, log_depth, log_depth_clip] + ([log_bones] if fit_bones else [])
-    optimiser = torch.optim.Adam(params, lr=c.learning_rate)
+    optimiser = _Adam(params, lr=c.learning_rate)
 
     def current():
         proportions = log_bones - log_bones.mean()  # geometric mean fixed: stature's scale kept
@@ -134,7 +159,6 @@ def _fit(p: _Problem, c: RefineConfig, fit_bones: bool, progress: Callable[[int]
             loss = loss + c.smoothness * ((rot_offset[1:] - rot_offset[:-1]) ** 2).sum(-1).mean()
             # Depth changes are ~10x smaller than angle changes per frame: weigh them up.
             loss = loss + 10.0 * c.smoothness * ((log_depth[1:] - log_depth[:-1]) ** 2).mean()
-        optimiser.zero_grad()
         loss.backward()
         optimiser.step()
         if progress:

@@ -113,6 +113,11 @@ def test_quaternion_ops_match_scipy():
     assert np.allclose(Q.qto_matrix(qa).numpy(), a.as_matrix())
     assert np.allclose(Q.qrotate(Q.qconj(qa), Q.qrotate(qa, torch.tensor(v))).numpy(), v)
     assert np.allclose(Q.qangle(qa).numpy(), a.magnitude())
+    # broadcasting: 20 rotations (20, 1, 4) against 3 vectors (1, 3, 3) -> (20, 3, 3)
+    w = np.random.default_rng(5).normal(size=(3, 3))
+    got = Q.qrotate(qa[:, None], torch.tensor(w)[None]).numpy()
+    assert got.shape == (20, 3, 3)
+    assert np.allclose(got, np.stack([a.apply(w[k]) for k in range(3)], axis=1))
 
 
 def test_qnormalize_zero_is_identity_not_nan():

@@ -143,3 +143,21 @@ def test_predictor_fits_its_output_unless_told_not_to():
     np.testing.assert_array_equal(out[1], fit.quats)
     np.testing.assert_array_equal(out[3], out_raw[3])  # contacts are the network's
     assert seen[-1] == (1 + 50, 1 + 50)  # one network window, then the fit's iterations
+
+
+def test_own_adam_matches_torch_optim_adam():
+    rng = np.random.default_rng(5)
+    start = [torch.tensor(rng.normal(size=s)) for s in ((7, 3), (4,))]
+    ours = [x.clone().requires_grad_(True) for x in start]
+    ref = [x.clone().requires_grad_(True) for x in start]
+    opt_ours, opt_ref = R._Adam(ours, lr=0.05), torch.optim.Adam(ref, lr=0.05)
+    target = [torch.tensor(rng.normal(size=x.shape)) for x in start]
+    for _ in range(25):
+        for params in (ours, ref):
+            sum(((p - t) ** 4).sum() for p, t in zip(params, target)).backward()
+        opt_ours.step()
+        opt_ref.step()
+        opt_ref.zero_grad()
+    for a, b in zip(ours, ref):
+        np.testing.assert_allclose(a.detach().numpy(), b.detach().numpy(), rtol=1e-10, atol=1e-12)
+    assert not np.allclose(ours[0].detach().numpy(), start[0].numpy())  # it did move
