@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
             results.append(r)
             print(f"T={T} threads={threads}: {r['fps']:.0f} fr/s ({time.perf_counter() - t0:.0f} s)", flush=True)
     table = common.print_table(
-        ["frames T", "threads", "windows", "seconds (median)", "frames/s", "RSS growth MB", "reproj. before %",
+        ["frames T", "threads", "windows", "seconds (median)", "frames/s", "peak RSS above the network pass, MB", "reproj. before %",
          "after %"], rows, title=f"2D fit (model.refine defaults), {results[0]['network']}")
     common.write_json(args.json, {"bench": "refine", "command": common.command_line(), "machine": machine,
                                   "results": results, "tables": [table]})

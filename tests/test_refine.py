@@ -161,3 +161,24 @@ def test_own_adam_matches_torch_optim_adam():
     for a, b in zip(ours, ref):
         np.testing.assert_allclose(a.detach().numpy(), b.detach().numpy(), rtol=1e-10, atol=1e-12)
     assert not np.allclose(ours[0].detach().numpy(), start[0].numpy())  # it did move
+
+
+def test_evaluate_cli_reports_the_fit_and_it_lowers_the_error(tmp_path, capsys):
+    """`motionet evaluate --json` on synthetic walking mocap, shipped weights: with the fit
+    (default) and with --no-refine; the fit gives a lower joint and bone error."""
+    import json
+
+    from motionet_cli.app import main
+    from test_train_distributed import write_tiny_mocap
+
+    data = tmp_path / "mocap"
+    write_tiny_mocap(data, clips=2, frames=60)
+    reports = {}
+    for flag in ("--refine", "--no-refine"):
+        assert main(["evaluate", str(data), "--json", "--threads", "1", flag]) == 0
+        reports[flag] = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert reports["--refine"]["refined"] is True and reports["--no-refine"]["refined"] is False
+    for kind in ("clean", "noisy"):
+        fit, raw = reports["--refine"][kind], reports["--no-refine"][kind]
+        assert fit["mpjpe_mm"] < raw["mpjpe_mm"]
+        assert fit["contact_accuracy"] == raw["contact_accuracy"]  # contacts are the network's
