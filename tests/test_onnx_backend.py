@@ -100,8 +100,9 @@ def test_predictor_gives_the_same_motion_on_both_backends(net, monkeypatch, tmp_
     monkeypatch.setenv("MOTIONET_CACHE", str(tmp_path))
     monkeypatch.setattr(I, "WINDOW", 40)  # several windows with margins
     kp = _keypoints(150)
-    torch_p = I.Predictor(net, backend="torch")
-    onnx_p = I.Predictor(net, backend="onnx")
+    # The network on both backends (the 2D fit after it is plain torch either way).
+    torch_p = I.Predictor(net, backend="torch", refine=None)
+    onnx_p = I.Predictor(net, backend="onnx", refine=None)
     uv = C.pixels_to_normalised(kp.xy, kp.image_size, 800.0)
     for a, b in zip(torch_p.predict_normalised(uv, kp.confidence), onnx_p.predict_normalised(uv, kp.confidence)):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-4)
