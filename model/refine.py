@@ -3,7 +3,7 @@
 The network's joints reproject ~4 % of stature away from its own input 2D on training subjects
 (errors add up down the chains), and that in-image error is most of its 3D error. This fit
 keeps the network's answer as the starting point and prior, and adjusts, for the whole clip at
-once, per-frame joint rotations (a rotation-vector offset on each predicted quaternion),
+once (window by window for long clips), per-frame joint rotations (a rotation-vector offset on each predicted quaternion),
 per-frame root depth (a log offset, plus one for the clip) and the skeleton's bone proportions
 (a log offset per bone with the stature's geometric mean held), so that the forward-kinematics
 joints project onto the confidence-weighted 2D under a robust (Huber) loss. The proportions
@@ -16,7 +16,7 @@ Pure torch; the camera is the network's: focal length 1, camera looking down -Z.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -39,9 +39,6 @@ class RefineConfig:
     bone_prior: float = 0.0003  # on the squared log change of each bone's length
     depth_prior: float = 0.01  # on the squared per-frame log change of root depth
     smoothness: float = 1.0  # on frame-to-frame changes of the rotation and depth offsets
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 @dataclass(frozen=True)
