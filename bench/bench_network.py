@@ -60,8 +60,7 @@ def load(weights: Path | None, backend: str):
     from model.network import MotioNet, NetworkConfig
 
     if weights is not None:
-        pred = I.load_predictor(weights, backend=backend)
-        pred.refine = None  # the network alone (bench_refine.py times the fit)
+        pred = I.load_predictor(weights, backend=backend, refine=False)  # the network alone
         cfg = pred.net.config
         return pred, f"{weights.name} ({cfg.channels} ch x {cfg.stages} stages)"
     torch.manual_seed(0)

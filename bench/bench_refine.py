@@ -30,8 +30,7 @@ def child(T: int, threads: int, runs: int, weights: Path | None) -> dict:
     torch.set_num_threads(threads)
     from model import refine as R
 
-    pred, source = load(weights, "torch")
-    pred.refine = None
+    pred, source = load(weights, "torch")  # the network alone: the fit is timed below
     uv, conf = synthetic_input(T)
     bones, quats, depth, _ = pred.predict_normalised(uv, conf)
     before = common.peak_rss_mb_self()

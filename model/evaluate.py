@@ -143,7 +143,7 @@ def evaluate(library: MotionLibrary, predictor: Predictor, seed: int = 2020,
         results[clean] = _combine(parts)
     return EvaluationReport(
         clips=len(library.clips), frames=library.num_frames, weights=predictor.source,
-        refined=getattr(predictor, "refine", None) is not None,
+        refined=predictor.refine is not None,
         clean=results[True], noisy=results[False],
     )
 

@@ -86,6 +86,11 @@ def average_with_mirrored(direct: tuple, mirrored: tuple) -> tuple:
     return (0.5 * (bones_a + bones_b), quats, 0.5 * (depth_a + depth_b), 0.5 * (contacts_a + contacts_b[:, ::-1]))
 
 
+def _window_starts(frames: int) -> list[int]:
+    """First frame of each E_Q window (at least one window, even for an empty clip)."""
+    return list(range(0, frames, WINDOW)) or [0]
+
+
 class Predictor:
     """A loaded network plus what inference needs to know about it."""
 
@@ -140,7 +145,7 @@ class Predictor:
         With `refine` the result is then fitted to `uv` (`model.refine.refine_to_keypoints`);
         progress counts the network's windows and then the fit's iterations."""
         fit = self.refine is not None and self.refine.iterations > 0
-        steps = len(range(0, uv.shape[0], WINDOW)) or 1
+        steps = len(_window_starts(uv.shape[0]))
         total = steps + (self.refine.iterations if fit else 0)
         net_progress = (lambda done, _n: progress(done, total)) if progress else None
         if not self.flip_average:
@@ -181,7 +186,7 @@ class Predictor:
                 parts = [onnx.rotation(xw[i : i + 1].numpy(), b[i : i + 1].numpy()) for i in range(B)]
                 return tuple(torch.cat([torch.from_numpy(p[k]) for p in parts]) for k in range(3))
         self.last_backend = "torch" if onnx is None else "onnx"
-        starts = list(range(0, T, WINDOW)) or [0]
+        starts = _window_starts(T)
         pooled = None
         for s in starts:  # max over windows of the interior = max over the whole clip
             e = min(T, s + WINDOW)
@@ -260,12 +265,13 @@ class Predictor:
         )
 
 
-def load_predictor(weights: Path | None = None, backend: str | None = None) -> Predictor:
+def load_predictor(weights: Path | None = None, backend: str | None = None, refine: bool = True) -> Predictor:
     """Load shipped weights (default) or any motionet checkpoint/weights file; `backend` as
-    for `Predictor`."""
+    for `Predictor`; refine=False: network outputs only (no `model.refine` fit)."""
     path = Path(weights) if weights is not None else DEFAULT_WEIGHTS
     if weights is None and not path.exists():
         raise InputError("the default weights are missing from this installation (weights/); pass --weights", path)
     obj = CK.load_dict(path)
     net = CK.network_from_dict(obj, path)
-    return Predictor(net, source=str(path), metadata=obj.get("metadata", {}), backend=backend)
+    return Predictor(net, source=str(path), metadata=obj.get("metadata", {}), backend=backend,
+                     refine=RefineConfig() if refine else None)

@@ -63,16 +63,12 @@ def quat_from_rotation_vector(v: torch.Tensor) -> torch.Tensor:
     return torch.cat([torch.cos(0.5 * angle), v * k], dim=-1)
 
 
-def _joints_2d(bones: torch.Tensor, quats: torch.Tensor, depth: torch.Tensor, root_uv: torch.Tensor):
-    """Camera-frame joints `(T, 17, 3)` and their projections `(T, 17, 2)`; the root sits on its
-    observed 2D ray at `depth`."""
+def _project(bones: torch.Tensor, quats: torch.Tensor, depth: torch.Tensor, root_uv: torch.Tensor) -> torch.Tensor:
+    """Normalised image coordinates `(T, 17, 2)` of the FK joints, the root on its observed 2D
+    ray `root_uv (T, 2)` at `depth (T,)`."""
     root = torch.cat([root_uv * depth[:, None], -depth[:, None]], dim=-1)
     joints = K.forward_kinematics(bones, K.expand_rotations(quats), root)
-    return joints, joints[..., :2] / (-joints[..., 2:]).clamp_min(1e-3)
-
-
-def _residual(uv_hat: torch.Tensor, uv: torch.Tensor, weight: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
-    return ((uv_hat - uv).norm(dim=-1) / scale * weight).sum()
+    return joints[..., :2] / (-joints[..., 2:]).clamp_min(1e-3)
 
 
 # Clips longer than this are fitted window by window (memory stays flat: ~8 KB per frame and
@@ -94,15 +90,6 @@ class _Problem:
     root_uv: torch.Tensor  # (T, 2) observed root, gaps held
     weight: torch.Tensor  # (T, 17) confidence / its sum
     scale: torch.Tensor  # () 2D body scale
-
-    def residual(self, bones, quats, depth) -> float:
-        """Confidence-weighted mean reprojection residual, body-scale units."""
-        with torch.no_grad():
-            return float(_residual(_joints_2d(bones, quats, depth, self.root_uv)[1], self.uv, self.weight, self.scale))
-
-
-def _problem(bones, quats, depth, uv, conf, root_uv, scale) -> _Problem:
-    return _Problem(bones, quats, depth, uv, root_uv, conf / conf.sum().clamp_min(1e-6), scale)
 
 
 class _Adam:
@@ -147,7 +134,7 @@ def _fit(p: _Problem, c: RefineConfig, fit_bones: bool, progress: Callable[[int]
 
     for _ in range(c.iterations):
         b, q, d, proportions = current()
-        r = (_joints_2d(b, q, d, p.root_uv)[1] - p.uv).norm(dim=-1) / p.scale
+        r = (_project(b, q, d, p.root_uv) - p.uv).norm(dim=-1) / p.scale
         huber = torch.where(r < c.huber, 0.5 * r**2, c.huber * (r - 0.5 * c.huber))
         loss = (p.weight * huber).sum()
         loss = loss + c.rotation_prior * (rot_offset**2).sum(-1).mean()
@@ -204,16 +191,16 @@ def refine_to_keypoints(
             progress(done, total)
 
     def window_problem(sel, bones_t) -> _Problem:
-        return _problem(bones_t, q0[sel], d0[sel], uv_t[sel], conf[sel], root_uv[sel], scale)
+        c = conf[sel]
+        return _Problem(bones_t, q0[sel], d0[sel], uv_t[sel], root_uv[sel], c / c.sum().clamp_min(1e-6), scale)
 
+    @torch.no_grad()
     def mean_residual(bones_t, quats_t, depth_t) -> float:
-        # Window by window (memory), recombined with each window's share of the confidence.
-        total_conf = float(conf.sum().clamp_min(1e-6))
-        out = 0.0
-        for s, e in windows:
-            p = _problem(bones_t, quats_t[s:e], depth_t[s:e], uv_t[s:e], conf[s:e], root_uv[s:e], scale)
-            out += p.residual(p.bones, p.quats, p.depth) * float(conf[s:e].sum()) / total_conf
-        return out
+        """Confidence-weighted mean reprojection residual (body-scale units), window by window
+        for memory."""
+        weight = conf / conf.sum().clamp_min(1e-6)
+        return sum(float(((_project(bones_t, quats_t[s:e], depth_t[s:e], root_uv[s:e]) - uv_t[s:e]).norm(dim=-1)
+                          / scale * weight[s:e]).sum()) for s, e in windows)
 
     before = mean_residual(b0, q0, d0)
     unchanged = RefinedMotion(np.asarray(bones, np.float64), np.asarray(quats, np.float64),

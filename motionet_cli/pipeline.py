@@ -429,10 +429,7 @@ def load_predictor(weights: Path | None, refine: bool = True) -> Predictor:
     the fit to the 2D keypoints (`model.refine`)."""
     from model.inference import load_predictor as _load
 
-    predictor = _load(weights)
-    if not refine:
-        predictor.refine = None
-    return predictor
+    return _load(weights, refine=refine)
 
 
 def estimate_motion(

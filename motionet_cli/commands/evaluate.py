@@ -69,9 +69,7 @@ def register(app: typer.Typer) -> None:
             if not default.is_dir():
                 raise CliError("no evaluation data: pass DIR (a folder of .bvh and/or .amc files)")
             dirs = [default]
-        predictor = load_predictor(weights)
-        if not refine:
-            predictor.refine = None
+        predictor = load_predictor(weights, refine=refine)
         library = build_library(dirs, fps=fps, cache_dir=cache)
         console = Console(stderr=True)
         from rich.progress import Progress
