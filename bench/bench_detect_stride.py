@@ -11,7 +11,8 @@ both runs found:
 - 2D deviation in pixels and in % of the person's height (median and p90), on the
   interpolated frames only (what the stride changes most) and on all frames;
 - 3D deviation: root-relative joint positions from the shipped network, mm (median, p90),
-  after both motions are scaled to the same 1.75 m performer;
+  after both motions are scaled to the same 1.75 m performer, with the default 2D fit and
+  from the network alone (`--no-refine`);
 - detection time (one run each; compare as ratios, the machine is shared).
 """
 
@@ -63,34 +64,40 @@ def main(argv: list[str] | None = None) -> int:
 
     machine = common.machine_info()
     P.set_threads(args.threads)
-    predictor = P.load_predictor(args.weights or common.default_weights())
+    weights = args.weights or common.default_weights()
+    predictors = {"fit": P.load_predictor(weights), "network": P.load_predictor(weights, refine=False)}
     full, full_s = detect(args.video, 1)
-    full_3d = joints_3d(full, predictor)
+    full_3d = {name: joints_3d(full, p) for name, p in predictors.items()}
     T = full.num_frames
     height_px = np.median(np.ptp(np.where(full.confidence[..., None] > 0, full.xy, np.nan)[..., 1], axis=1)
                           [np.any(full.confidence > 0, axis=1)])
-    rows, results = [["1 (every frame)", T, full_s, T / full_s, 1.0, "", "", "", "", ""]], []
+    rows, results = [["1 (every frame)", T, full_s, T / full_s, 1.0, "", "", "", "", "", ""]], []
     for k in args.strides:
         kp, seconds = detect(args.video, k)
         both = (kp.confidence > 0) & (full.confidence > 0)  # (T, 17)
         px = np.linalg.norm(kp.xy - full.xy, axis=-1)
         between = both & (np.arange(T) % k != 0)[:, None]
         frames_both = np.all(both, axis=1)  # frames where every joint is in both runs
-        mm = np.linalg.norm(joints_3d(kp, predictor) - full_3d, axis=-1)[frames_both] * 1000.0
+        mm = {name: np.linalg.norm(joints_3d(kp, p) - full_3d[name], axis=-1)[frames_both] * 1000.0
+              for name, p in predictors.items()}
         r = {"stride": k, "frames": T, "detect_s": seconds, "speedup": full_s / seconds,
              "px_between_median": float(np.median(px[between])), "px_between_p90": float(np.percentile(px[between], 90)),
              "px_all_median": float(np.median(px[both])), "px_all_p90": float(np.percentile(px[both], 90)),
-             "height_px": float(height_px), "mm_3d_median": float(np.median(mm)), "mm_3d_p90": float(np.percentile(mm, 90)),
+             "height_px": float(height_px), "mm_3d_median": float(np.median(mm["fit"])), "mm_3d_p90": float(np.percentile(mm["fit"], 90)),
+             "mm_3d_network_median": float(np.median(mm["network"])),
+             "mm_3d_network_p90": float(np.percentile(mm["network"], 90)),
              "frames_compared_3d": int(frames_both.sum())}
         results.append(r)
         rows.append([f"{k}", T, seconds, T / seconds, r["speedup"],
                      f"{r['px_between_median']:.1f} / {r['px_between_p90']:.1f}",
                      f"{100 * r['px_between_median'] / height_px:.1f} / {100 * r['px_between_p90'] / height_px:.1f}",
                      f"{r['px_all_median']:.1f} / {r['px_all_p90']:.1f}",
-                     f"{r['mm_3d_median']:.0f} / {r['mm_3d_p90']:.0f}", r["frames_compared_3d"]])
+                     f"{r['mm_3d_median']:.0f} / {r['mm_3d_p90']:.0f}",
+                     f"{r['mm_3d_network_median']:.0f} / {r['mm_3d_network_p90']:.0f}", r["frames_compared_3d"]])
     table = common.print_table(
         ["stride", "frames", "detect s", "frames/s", "speed-up", "2D px between (med / p90)",
-         "2D % height between", "2D px all frames", "3D mm (med / p90)", "3D frames"],
+         "2D % height between", "2D px all frames", "3D mm with fit (med / p90)",
+         "3D mm network only", "3D frames"],
         rows, title=f"{args.video.name}: detection on every k-th frame vs every frame ({args.threads} threads)")
     common.write_json(args.json, {"bench": "detect_stride", "command": common.command_line(), "machine": machine,
                                   "video": str(args.video), "threads": args.threads, "every_frame_s": full_s,

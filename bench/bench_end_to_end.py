@@ -15,7 +15,9 @@ and reports the medians, frames/s and their ratio (target: pipeline <= 1.15 x de
 fit to the 2D keypoints (`model.refine`, on by default) costs.
 `--detect-fps F ...` adds, in the same alternation, `motionet video ... --detect-fps F` runs
 (detector on every k-th frame, `detectors.stride`), and every row says its real-time factor
-(frames/s over the video's own frame rate; >= 1 is real time).
+(frames/s over the video's own frame rate; >= 1 is real time). `--max-people N ...` does the
+same for `motionet video ... --max-people N` (BlazePose people tracked per tile; the default
+is 1, and the detector-only runs use the default).
 The split by stage comes from one in-process run of the same pipeline functions the CLI calls
 (`motionet_cli.pipeline.run_video`: its StageTimings), plus a decode-only pass (`--child
 decode`) to show what decoding alone costs (in the pipeline it overlaps detection).
@@ -121,6 +123,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--detect-fps", type=float, nargs="*", default=[],
                     help="also time motionet video with --detect-fps F (each F)")
+    ap.add_argument("--max-people", type=int, nargs="*", default=[],
+                    help="also time motionet video with --max-people N (each N)")
     ap.add_argument("--child", choices=["detector", "decode", "pipeline"], help=argparse.SUPPRESS)
     ap.add_argument("--out-dir", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -154,14 +158,17 @@ def main(argv: list[str] | None = None) -> int:
             return run
 
         pipe_runs, det_runs, raw_runs = [], [], []
-        stride_runs: dict[float, list[common.ChildRun]] = {f: [] for f in args.detect_fps}
+        # Extra `motionet video` variants, timed in the same alternation: label -> CLI options.
+        variants = {f"--detect-fps {f:g}": ["--detect-fps", str(f)] for f in args.detect_fps}
+        variants |= {f"--max-people {n}": ["--max-people", str(n)] for n in args.max_people}
+        variant_runs: dict[str, list[common.ChildRun]] = {v: [] for v in variants}
         for i in range(args.runs):
             pipe_runs.append(checked(common.run_child(cli), "motionet video"))
             det_runs.append(checked(common.run_child(me + base + ["--child", "detector"]), "detector child"))
             raw_runs.append(checked(common.run_child(cli + ["--no-refine"]), "--no-refine"))
-            for f in args.detect_fps:
-                stride_runs[f].append(checked(common.run_child(cli + ["--detect-fps", str(f)]), f"--detect-fps {f}"))
-            extra = "".join(f", --detect-fps {f:g} {r[-1].wall_s:.1f} s" for f, r in stride_runs.items())
+            for label, options in variants.items():
+                variant_runs[label].append(checked(common.run_child(cli + options), label))
+            extra = "".join(f", {label} {r[-1].wall_s:.1f} s" for label, r in variant_runs.items())
             print(f"run {i + 1}: motionet video {pipe_runs[-1].wall_s:.1f} s, detector only {det_runs[-1].wall_s:.1f} s, "
                   f"--no-refine {raw_runs[-1].wall_s:.1f} s{extra}",
                   flush=True)
@@ -186,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = [row("motionet video (whole process)", pipe_runs), row("detector only (whole process)", det_runs),
             ["detector only (detect() call alone)", det_inner, frames / det_inner, frames / det_inner / video_fps, "", ""],
             row("motionet video --no-refine (whole process)", raw_runs)]
-    rows += [row(f"motionet video --detect-fps {f:g} (whole process)", r) for f, r in stride_runs.items()]
+    rows += [row(f"motionet video {label} (whole process)", r) for label, r in variant_runs.items()]
     table = common.print_table(["what", "wall s (median)", "frames/s", "x real time", "CPU use (cores)", "peak RSS MB"], rows,
                                title=f"{args.video.name}: {frames} frames, {args.threads} threads, {args.runs} runs")
     verdict = "meets" if ratio <= TARGET_RATIO else "MISSES"
@@ -215,7 +222,8 @@ def main(argv: list[str] | None = None) -> int:
         "no_refine_wall_s": [r.wall_s for r in raw_runs],
         "pipeline_cpu_s": [r.cpu_s for r in pipe_runs], "detector_cpu_s": [r.cpu_s for r in det_runs],
         "video_fps": video_fps,
-        "detect_fps_wall_s": {str(f): [r.wall_s for r in runs] for f, runs in stride_runs.items()},
+        "detect_fps_wall_s": {str(f): [r.wall_s for r in variant_runs[f"--detect-fps {f:g}"]] for f in args.detect_fps},
+        "max_people_wall_s": {str(n): [r.wall_s for r in variant_runs[f"--max-people {n}"]] for n in args.max_people},
         "ratio": ratio, "target_ratio": TARGET_RATIO, "decode": decode.report, "split": s,
         "tables": [table, line, split_table],
     })

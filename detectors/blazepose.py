@@ -21,13 +21,15 @@ Wide frames are cut into overlapping square tiles, one landmarker each (see Task
 the person detector works on a 224 x 224 copy of its input, too coarse for people a third of
 a 16:9 frame high. All people found in each frame become candidate boxes;
 `detectors.tracking` links them into tracks over the whole clip and picks one (largest x most
-persistent by default). On sports2d_demo.mp4 (1768 x 994, 230 frames): 2 tracks; person 1 is
-the man on the box (jumping jacks, a flip, the landing), found in 219 frames (missing in 11:
-169-175 and 178, 180 mid-flip, 228-229 behind the tree); person 2, the walking woman, frames
-39-201 without a gap. The tiny far figure is never detected.
+persistent by default). On sports2d_demo.mp4 (1768 x 994, 230 frames): person 1 is the man
+on the box (jumping jacks, a flip, the landing), found in 218 frames (missing 169-175,
+179-180 mid-flip and 227-229 behind the tree); `--person 2` tracks two people per tile and
+finds 2 tracks, the second the walking woman, frames 39-201 without a gap (with one person per
+tile she is lost while she shares the man's tile). The tiny far figure is never detected.
 
-Speed (this 2-core machine, shared, so noisy): legacy single-person ~40-70 ms/frame; Tasks on
-the whole frame ~75-125; Tasks with the two tiles (the default here) ~140-220. Downscaling
+Speed (this 2-core machine; median ms/frame over 70 Sports2D frames, the tiles in two threads):
+Tasks tracking 1 person per tile (the default) 41, 2 per tile 70; on the whole frame 39 and 73
+(see MAX_PEOPLE for why tracking more people costs that much). Downscaling
 frames by 2 before inference gave no reliable gain (the models see 224 / 256 px inputs
 anyway) and moved landmarks by 3.5 px median (p90 16 px), so frames are used at full size.
 
@@ -62,7 +64,14 @@ from detectors.video import VideoInfo
 from model.errors import InputError
 
 NUM_LANDMARKS = 33
-MAX_PEOPLE = 2  # people tracked at once per tile; each costs one landmark-model run per frame
+# People tracked at once per tile. While a landmarker tracks fewer than this, it runs the person
+# detector again on every frame, so 2 per tile with one person in each costs the detector plus a
+# landmark run per tile and frame. On sports2d_demo.mp4 (230 frames, two people in two tiles),
+# 1 per tile: 12.3 s against 20.3 s for 2 (1.65x), the same person followed (218 vs 219 frames)
+# and smoother landmarks (median 2D acceleration 3.9 vs 5.9 px/frame^2, p95 44 vs 74), the
+# landmark model following its own tracked ROI instead of a fresh detection each frame.
+# The price: of two people inside one tile only the first found is followed (`--max-people 2`).
+MAX_PEOPLE = 1
 MIN_CONFIDENCE = 0.5  # detection / presence / tracking thresholds (MediaPipe's defaults)
 
 # The Tasks bundle's member names and each model's input range (RGB 0-255 -> (v - mean) / std).
@@ -146,8 +155,8 @@ def _to_array(landmarks, width: int, height: int) -> np.ndarray:
 
 
 class TasksPoseSource:
-    """People per frame from mediapipe.tasks PoseLandmarker in VIDEO mode (it re-detects while
-    fewer than `max_people` are tracked, and tracks the others from their landmarks).
+    """People per frame from mediapipe.tasks PoseLandmarker in VIDEO mode (it re-detects on every
+    frame while fewer than `max_people` are tracked, and tracks the others from their landmarks).
 
     The person detector sees its input shrunk to 224 x 224; on a wide frame a standing adult
     is then ~40 px tall and is often missed (on the Sports2D clip: the first 8 frames, a
@@ -364,7 +373,9 @@ class BlazePoseDetector:
     """The default detector: BlazePose landmarks of one tracked person, mapped to 17 joints.
 
     person: 1 = largest x most persistent person (default), 2 = the next, ...
-    max_people: people tracked at once per tile (cost grows with it).
+    max_people: people tracked at once per tile; None = as many as the `person` rank asked for
+        (1 by default, see MAX_PEOPLE: person 2 and beyond need the people who share a tile
+        with someone tracked too, at ~1.65x the cost).
     tiles: split wide frames for the person detector (see TasksPoseSource); False is ~2x faster.
     After `detect`, `last_choice` says whom it followed and `last_landmarks` holds their
     `(T, 33, 3)` raw landmarks.
@@ -372,12 +383,12 @@ class BlazePoseDetector:
 
     name = "blazepose"
 
-    def __init__(self, person: int | None = None, max_people: int = MAX_PEOPLE,
+    def __init__(self, person: int | None = None, max_people: int | None = None,
                  min_confidence: float = MIN_CONFIDENCE, params: tr.TrackingParams = tr.DEFAULT_PARAMS,
                  quiet: bool = True, tiles: bool = True):
         self.person = person
         self.tiles = tiles
-        self.max_people = max_people
+        self.max_people = int(max_people) if max_people is not None else max(MAX_PEOPLE, int(person or 1))
         self.min_confidence = min_confidence
         self.params = params
         self.quiet = quiet

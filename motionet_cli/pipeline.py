@@ -86,6 +86,7 @@ class DetectorOptions:
     model_path: Path | None = None
     person: int | None = None
     detect_fps: float | None = None  # run the detector at most this often; None = every frame
+    max_people: int | None = None  # BlazePose: people tracked per tile; None = the detector's choice
 
 
 @dataclass(frozen=True)
@@ -599,7 +600,8 @@ def make_detector(options: DetectorOptions) -> Detector:
     or --person fails fast (InputError from `detectors.base.make_detector`)."""
     from detectors.base import make_detector as _make
 
-    return _make(options.name, model_path=options.model_path, person=options.person)
+    return _make(options.name, model_path=options.model_path, person=options.person,
+                 max_people=options.max_people)
 
 
 def run_video(

@@ -100,6 +100,8 @@ def install_fake_video_stack(monkeypatch, predictor: FakePredictor, on_frame: Ca
             yield np.zeros((4, 4, 3), np.uint8)
 
     class Detector:
+        made: list[dict] = []  # the make_detector arguments of every detector made
+
         def __init__(self, person):
             self.person = person
 
@@ -111,7 +113,8 @@ def install_fake_video_stack(monkeypatch, predictor: FakePredictor, on_frame: Ca
                 progress(n)  # detectors.base.Detector: frames done so far
             return fake_keypoints(n, fps=info.fps, size=(info.width, info.height))
 
-    def make_detector(name, model_path=None, person=None):
+    def make_detector(name, model_path=None, person=None, max_people=None):
+        Detector.made.append({"name": name, "person": person, "max_people": max_people})
         return Detector(person)
 
     video_mod = types.ModuleType("detectors.video")
@@ -119,6 +122,7 @@ def install_fake_video_stack(monkeypatch, predictor: FakePredictor, on_frame: Ca
     video_mod.iter_frames = iter_frames
     base_mod = types.ModuleType("detectors.base")
     base_mod.make_detector = make_detector
+    base_mod.made = Detector.made
     monkeypatch.setitem(sys.modules, "detectors.video", video_mod)
     monkeypatch.setitem(sys.modules, "detectors.base", base_mod)
     install_fake_predictor(monkeypatch, predictor)

@@ -158,6 +158,22 @@ def test_make_detector_rejects_bad_requests(tmp_path):
     assert err.value.path == tmp_path / "missing.onnx"
     with pytest.raises(InputError):
         make_detector("blazepose", model_path=tmp_path / "x.onnx")
+    with pytest.raises(InputError, match="max people must be 1 or more"):
+        make_detector("blazepose", max_people=0)
+    with pytest.raises(InputError, match="blazepose detector only"):
+        make_detector("onnx", model_path=tmp_path / "x.onnx", max_people=2)
+
+
+def test_blazepose_tracks_as_many_people_per_tile_as_the_rank_asked_for():
+    """One per tile by default (the fast path), N for --person N, an explicit value wins."""
+    from detectors.blazepose import MAX_PEOPLE
+
+    assert MAX_PEOPLE == 1
+    assert make_detector().max_people == 1
+    assert make_detector(person=1).max_people == 1
+    assert make_detector(person=3).max_people == 3
+    assert make_detector(person=3, max_people=2).max_people == 2
+    assert make_detector(max_people=4).max_people == 4
 
 
 def test_make_detector_blazepose_is_lazy_and_named():

@@ -110,6 +110,10 @@ def video(
         float | None,
         typer.Option("--detect-fps", metavar="FPS", help="Run the detector at most FPS times a second and interpolate the frames between (faster; default: every frame).", show_default=False, rich_help_panel=DETECT_PANEL),
     ] = None,
+    max_people: Annotated[
+        int | None,
+        typer.Option("--max-people", metavar="N", help="BlazePose: people tracked at once in each image tile (default: 1, or N for --person N). More finds people who share a tile with someone else, at about 1.65x the detection time.", show_default=False, rich_help_panel=DETECT_PANEL),
+    ] = None,
     save_keypoints: Annotated[
         Path | None,
         typer.Option("--save-keypoints", metavar="DIR", help="Also write the 2D keypoints as OpenPose BODY_25 JSON into DIR (new or empty; one subfolder per input when several).", show_default=False, rich_help_panel=DETECT_PANEL),
@@ -140,13 +144,18 @@ def video(
     check_threads(threads)
     if detect_fps is not None and not detect_fps > 0:
         raise CliError(f"--detect-fps must be positive, got {detect_fps}")
+    if max_people is not None and max_people < 1:
+        raise CliError(f"--max-people must be 1 or more, got {max_people}")
+    if max_people is not None and detector.value != "blazepose":
+        raise CliError(f"--max-people applies to the blazepose detector, not --detector {detector.value}")
     check_input_file(detector_model, "--detector-model")
     check_input_file(weights, "--weights")
     infos = [P.check_video(p) for p in inputs]
     jobs = P.plan_jobs(inputs, output, keypoints_dir=save_keypoints, preview=preview, plots_dir=plots)
     P.set_threads(threads)
 
-    det = P.DetectorOptions(name=detector.value, model_path=detector_model, person=person, detect_fps=detect_fps)
+    det = P.DetectorOptions(name=detector.value, model_path=detector_model, person=person, detect_fps=detect_fps,
+                             max_people=max_people)
     prepared = {job.input: (info, P.make_detector(det)) for job, info in zip(jobs, infos, strict=True)}
 
     def run_one(job: P.Job, predictor: P.Predictor, reporter: Reporter) -> P.PipelineResult:
