@@ -43,16 +43,14 @@ def make_detector(name: str = DEFAULT_DETECTOR, model_path: Path | None = None,
     model_path: the ONNX pose model, required for "onnx" (and only used by it).
     person: which person to follow, 1 = the largest and most persistent (the default), 2 the
         next, ... (see detectors.tracking).
-    max_people: BlazePose only: people tracked at once per image tile; None = as many as
-        `person` asks for, 1 by default (see detectors.blazepose.MAX_PEOPLE).
+    max_people: people BlazePose (which finds the people for both detectors) tracks at once per
+        image tile; None = as many as `person` asks for, 1 by default (detectors.blazepose).
     Raises InputError for an unknown name, a missing or unusable model, or a bad person number.
     """
     if person is not None and int(person) < 1:
         raise InputError(f"person must be 1 or more (1 = the most prominent person), got {person}")
     if max_people is not None and int(max_people) < 1:
         raise InputError(f"max people must be 1 or more, got {max_people}")
-    if max_people is not None and name != "blazepose":
-        raise InputError(f"max people applies to the blazepose detector only, not {name!r}")
     if name == "blazepose":
         if model_path is not None:
             raise InputError("a detector model is only used with the onnx detector", model_path)
@@ -64,5 +62,5 @@ def make_detector(name: str = DEFAULT_DETECTOR, model_path: Path | None = None,
             raise InputError("the onnx detector needs a pose model file (FILE.onnx)")
         from detectors.onnx_pose import OnnxPoseDetector
 
-        return OnnxPoseDetector(Path(model_path), person=person)
+        return OnnxPoseDetector(Path(model_path), person=person, max_people=max_people)
     raise InputError(f"unknown detector {name!r}; choose one of: {', '.join(DETECTORS)}")

@@ -72,6 +72,12 @@ NUM_LANDMARKS = 33
 # landmark model following its own tracked ROI instead of a fresh detection each frame.
 # The price: of two people inside one tile only the first found is followed (`--max-people 2`).
 MAX_PEOPLE = 1
+
+
+def people_per_tile(person: int | None, max_people: int | None) -> int:
+    """People each tile's landmarker tracks: `max_people` when given, else as many as the
+    `person` rank asked for (a second person must be tracked too to be ranked), at least MAX_PEOPLE."""
+    return int(max_people) if max_people is not None else max(MAX_PEOPLE, int(person or 1))
 MIN_CONFIDENCE = 0.5  # detection / presence / tracking thresholds (MediaPipe's defaults)
 
 # The Tasks bundle's member names and each model's input range (RGB 0-255 -> (v - mean) / std).
@@ -388,7 +394,7 @@ class BlazePoseDetector:
                  quiet: bool = True, tiles: bool = True):
         self.person = person
         self.tiles = tiles
-        self.max_people = int(max_people) if max_people is not None else max(MAX_PEOPLE, int(person or 1))
+        self.max_people = people_per_tile(person, max_people)
         self.min_confidence = min_confidence
         self.params = params
         self.quiet = quiet

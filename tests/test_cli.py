@@ -155,16 +155,11 @@ def test_max_people_reaches_the_detector(tmp_path, capsys, monkeypatch):
         assert [m["max_people"] for m in made] == [expected], extra
 
 
-def test_max_people_must_be_positive_and_blazepose(tmp_path, capsys, predictor):
+def test_max_people_must_be_positive(tmp_path, capsys, predictor):
     clip = write_fake_video(tmp_path / "dance.mp4", 5)
     code, _, err = run(capsys, "--quiet", clip, "-o", tmp_path / "a.bvh", "--max-people", "0")
     assert_one_line_error(code, err, "--max-people", "1 or more")
-    model = tmp_path / "pose.onnx"
-    model.write_bytes(b"x")
-    code, _, err = run(capsys, "--quiet", clip, "-o", tmp_path / "a.bvh", "--max-people", "2",
-                       "--detector", "onnx", "--detector-model", model)
-    assert_one_line_error(code, err, "--max-people", "blazepose")
-    assert listing(tmp_path) == ["dance.mp4", "pose.onnx"]
+    assert listing(tmp_path) == ["dance.mp4"]
 
 
 # ------------------------------------------------------------------------------- user errors

@@ -120,6 +120,18 @@ def test_simcc_model_keypoints_to_the_pixel(tmp_path):
     np.testing.assert_allclose(kp[..., 2], 0.8)  # min of the x (0.9) and y (0.8) peaks
 
 
+def test_onnx_detector_asks_blazepose_for_as_many_people_per_tile_as_needed(tmp_path):
+    """BlazePose finds the people for the ONNX model too: one per tile by default, N for
+    --person N, an explicit --max-people wins (detectors.blazepose.people_per_tile)."""
+    from detectors.base import make_detector
+
+    sx, sy = _simcc(np.full(17, 200), np.full(17, 300))
+    path = _constant_model(tmp_path / "m.onnx", {"simcc_x": sx, "simcc_y": sy})
+    assert make_detector("onnx", model_path=path).max_people == 1
+    assert make_detector("onnx", model_path=path, person=2).max_people == 2
+    assert make_detector("onnx", model_path=path, person=2, max_people=3).max_people == 3
+
+
 def test_simcc_outputs_in_y_x_order_are_recognised_by_shape(tmp_path):
     sx, sy = _simcc(np.full(17, 200), np.full(17, 300))
     path = _constant_model(tmp_path / "yx.onnx", {"out_a": sy, "out_b": sx})

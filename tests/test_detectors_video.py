@@ -160,8 +160,6 @@ def test_make_detector_rejects_bad_requests(tmp_path):
         make_detector("blazepose", model_path=tmp_path / "x.onnx")
     with pytest.raises(InputError, match="max people must be 1 or more"):
         make_detector("blazepose", max_people=0)
-    with pytest.raises(InputError, match="blazepose detector only"):
-        make_detector("onnx", model_path=tmp_path / "x.onnx", max_people=2)
 
 
 def test_blazepose_tracks_as_many_people_per_tile_as_the_rank_asked_for():

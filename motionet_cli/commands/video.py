@@ -112,7 +112,7 @@ def video(
     ] = None,
     max_people: Annotated[
         int | None,
-        typer.Option("--max-people", metavar="N", help="BlazePose: people tracked at once in each image tile (default: 1, or N for --person N). More finds people who share a tile with someone else, at about 1.65x the detection time.", show_default=False, rich_help_panel=DETECT_PANEL),
+        typer.Option("--max-people", metavar="N", help="People BlazePose tracks at once in each image tile (default: 1, or N for --person N). More finds people who share a tile with someone else, at about 1.65x the detection time.", show_default=False, rich_help_panel=DETECT_PANEL),
     ] = None,
     save_keypoints: Annotated[
         Path | None,
@@ -146,8 +146,6 @@ def video(
         raise CliError(f"--detect-fps must be positive, got {detect_fps}")
     if max_people is not None and max_people < 1:
         raise CliError(f"--max-people must be 1 or more, got {max_people}")
-    if max_people is not None and detector.value != "blazepose":
-        raise CliError(f"--max-people applies to the blazepose detector, not --detector {detector.value}")
     check_input_file(detector_model, "--detector-model")
     check_input_file(weights, "--weights")
     infos = [P.check_video(p) for p in inputs]
