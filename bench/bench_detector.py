@@ -1,18 +1,23 @@
-"""Per-frame cost of BlazePose as `motionet video` runs it, and what running its two tiles at
-once would give (an experiment for detectors/blazepose.py; nothing here changes the CLI).
+"""BlazePose as `motionet video` runs it, against the ways it ran before, on the same frames.
 
     python bench/bench_detector.py [--video ../shared/data/video/sports2d_demo.mp4]
-                                   [--frames 90] [--json bench/results/detector.json]
+                                   [--frames 90] [--bounce 1] [--runs 2]
+                                   [--json bench/results/detector.json]
 
-The first --frames frames are decoded and converted to RGB in memory first, so only BlazePose
-is timed. Modes, each with fresh landmarkers (their tracking state starts empty):
-- `shipped`: `detectors.blazepose.TasksPoseSource` as the detector calls it (tiles one after
-  the other);
-- `tiles in 2 threads`: the same landmarkers, one thread per tile (MediaPipe releases the GIL
-  while a graph runs), merged by the same `tracking.merge_tile_poses`; its poses are compared
-  with the shipped ones (each tile's landmarker is independent, so they should be identical).
-ms/frame = median over frames after the first 5 (model warm-up); CPU use = process CPU
-seconds / wall seconds during the timed loop.
+The first --frames frames are decoded into memory first, so only detection and tracking are
+timed (`detectors.blazepose.follow_person`, as the detector calls it). `--bounce K` plays them
+forwards and backwards K times (motion stays continuous): `--frames 39 --bounce 4` gives 156
+frames of the Sports2D clip before the second person walks in, i.e. one person in a wide
+frame. Modes of `TasksPoseSource`, each from a fresh start (fresh landmarkers):
+- `2 people/tile` (before 2026-12-13 20:00): one landmarker per tile tracking up to 2 people,
+  every tile on every frame;
+- `1 person/tile`: the same with one person per tile;
+- `default`: one person per tile, PHASES landmarkers per tile on alternate frames, empty tiles
+  searched every SEARCH_EVERY-th frame.
+Reported per mode: wall ms per frame (median over --runs), CPU use (process CPU seconds / wall),
+frames in which the followed person was found, the 2D distance of their keypoints from the
+`1 person/tile` run (median and p90 px over joints both found), and jitter: the median and p95
+length of the keypoints' frame-to-frame acceleration (px/frame^2; detector noise shows here).
 """
 
 from __future__ import annotations
@@ -23,7 +28,6 @@ import os
 import statistics
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -31,87 +35,83 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common  # noqa: E402
 
-
-def run_source(call, frames: list[np.ndarray], fps: float) -> tuple[list[float], list[np.ndarray], float]:
-    """Per-frame seconds, poses per frame, CPU use of the loop."""
-    from detectors.blazepose import _timestamps
-
-    times, poses = [], []
-    cpu0, wall0 = os.times(), time.perf_counter()
-    for rgb, ms in zip(frames, _timestamps(fps)):
-        t = time.perf_counter()
-        poses.append(call(rgb, ms))
-        times.append(time.perf_counter() - t)
-    cpu1, wall = os.times(), time.perf_counter() - wall0
-    return times, poses, ((cpu1.user - cpu0.user) + (cpu1.system - cpu0.system)) / wall
+MODES = {  # TasksPoseSource keyword arguments
+    "2 people/tile": {"max_people": 2, "phases": 1, "search_every": 1},
+    "1 person/tile": {"max_people": 1, "phases": 1, "search_every": 1},
+    "default": {},
+}
+REFERENCE = "1 person/tile"
 
 
-def threaded_call(source, pool: ThreadPoolExecutor):
-    """TasksPoseSource.__call__ with the tiles submitted to `pool` at once."""
-    from detectors import tracking as tr
-    from detectors.blazepose import NUM_LANDMARKS, _to_array
+def jitter(points: np.ndarray) -> tuple[float, float]:
+    """Median and p95 acceleration length (px/frame^2) of `(T, 17, 3)` keypoints, over joints
+    found in three consecutive frames."""
+    found = points[..., 2] > 0
+    acc = points[2:, :, :2] - 2 * points[1:-1, :, :2] + points[:-2, :, :2]
+    norm = np.linalg.norm(acc, axis=-1)[found[2:] & found[1:-1] & found[:-2]]
+    return float(np.median(norm)), float(np.percentile(norm, 95))
 
-    def call(rgb: np.ndarray, ms: int) -> np.ndarray:
-        h, w = rgb.shape[:2]
-        if source._size is None:
-            source._layout(w, h)
 
-        def one(span, landmarker):
-            x0, x1 = span
-            image = source._mp.Image(image_format=source._mp.ImageFormat.SRGB, data=np.ascontiguousarray(rgb[:, x0:x1]))
-            result = landmarker.detect_for_video(image, int(ms))
-            found = [_to_array(p, x1 - x0, h) + np.array([x0, 0.0, 0.0]) for p in result.pose_landmarks]
-            return np.stack(found) if found else np.zeros((0, NUM_LANDMARKS, 3))
+def run_mode(options: dict, frames: list[np.ndarray], info) -> tuple[float, float, np.ndarray, int]:
+    """Wall seconds, CPU use, the followed person's `(T, 17, 3)` keypoints, frames found."""
+    from detectors.blazepose import TasksPoseSource, follow_person
 
-        per_tile = list(pool.map(one, source._spans, source._landmarkers))
-        return per_tile[0] if len(per_tile) == 1 else tr.merge_tile_poses(per_tile, source._spans, w)
-
-    return call
+    source = TasksPoseSource(**options)
+    try:
+        cpu0, wall0 = os.times(), time.perf_counter()
+        points, _, choice = follow_person(frames, info, source)
+        wall = time.perf_counter() - wall0
+        cpu1 = os.times()
+    finally:
+        source.close()
+    return wall, ((cpu1.user - cpu0.user) + (cpu1.system - cpu0.system)) / wall, points, choice.frames_found
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--video", type=Path, default=common.DEFAULT_VIDEO)
     ap.add_argument("--frames", type=int, default=90)
+    ap.add_argument("--bounce", type=int, default=1, help="play the frames forwards and backwards K times")
+    ap.add_argument("--runs", type=int, default=2)
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
 
-    import cv2
-
-    from detectors.blazepose import TasksPoseSource
     from detectors.video import iter_frames, open_video
 
     machine = common.machine_info()
     info = open_video(args.video)
-    frames = [cv2.cvtColor(f, cv2.COLOR_BGR2RGB) for f in itertools.islice(iter_frames(args.video), args.frames)]
-    results, outputs = {}, {}
-    for mode in ("shipped", "tiles in 2 threads"):
-        source = TasksPoseSource()
-        try:
-            if mode == "shipped":
-                times, poses, cpu = run_source(source, frames, info.fps)
-            else:
-                with ThreadPoolExecutor(max_workers=2) as pool:
-                    times, poses, cpu = run_source(threaded_call(source, pool), frames, info.fps)
-        finally:
-            source.close()
-        warm = times[5:] or times
-        results[mode] = {"ms_per_frame": 1000 * statistics.median(warm), "fps": 1 / statistics.median(warm),
-                         "cpu_cores": cpu, "tiles": len(source._spans)}
-        outputs[mode] = poses
-    same = all(a.shape == b.shape and np.allclose(a, b, atol=1e-3)
-               for a, b in zip(outputs["shipped"], outputs["tiles in 2 threads"]))
-    base = results["shipped"]["ms_per_frame"]
-    rows = [[m, r["tiles"], r["ms_per_frame"], r["fps"], r["cpu_cores"], base / r["ms_per_frame"]]
-            for m, r in results.items()]
-    table = common.print_table(["BlazePose", "tiles", "ms/frame (median)", "frames/s", "CPU use (cores)",
-                                "speed-up"], rows,
-                               title=f"{args.video.name} ({info.width}x{info.height}), first {len(frames)} frames")
-    line = f"threaded tiles give the same poses as shipped: {same}"
-    print(line + "\n")
+    clip = list(itertools.islice(iter_frames(args.video), args.frames))
+    frames = [f for k in range(args.bounce) for f in (clip if k % 2 == 0 else clip[::-1])]
+    results, points = {}, {}
+    for run in range(args.runs):  # modes alternate within each run
+        for mode, options in MODES.items():
+            wall, cpu, pts, found = run_mode(options, frames, info)
+            r = results.setdefault(mode, {"wall_s": [], "cpu_cores": [], "frames_found": found})
+            r["wall_s"].append(wall)
+            r["cpu_cores"].append(cpu)
+            points[mode] = pts
+    rows = []
+    base = statistics.median(results[REFERENCE]["wall_s"])
+    for mode, r in results.items():
+        wall = statistics.median(r["wall_s"])
+        both = (points[mode][..., 2] > 0) & (points[REFERENCE][..., 2] > 0)
+        px = np.linalg.norm(points[mode][..., :2] - points[REFERENCE][..., :2], axis=-1)[both]
+        r.update({"ms_per_frame": 1000 * wall / len(frames), "speedup_vs_reference": base / wall,
+                  "px_from_reference_median": float(np.median(px)), "px_from_reference_p90": float(np.percentile(px, 90)),
+                  "jitter_median": jitter(points[mode])[0], "jitter_p95": jitter(points[mode])[1]})
+        rows.append([mode, r["ms_per_frame"], 1000 / r["ms_per_frame"], statistics.median(r["cpu_cores"]),
+                     r["speedup_vs_reference"], f"{r['frames_found']}/{len(frames)}",
+                     "" if mode == REFERENCE else f"{r['px_from_reference_median']:.1f} / {r['px_from_reference_p90']:.1f}",
+                     f"{r['jitter_median']:.1f} / {r['jitter_p95']:.1f}"])
+    title = (f"{args.video.name} ({info.width}x{info.height}), first {len(clip)} frames"
+             + (f" played back and forth {args.bounce}x ({len(frames)} frames)" if args.bounce > 1 else "")
+             + f", {args.runs} runs")
+    table = common.print_table(["BlazePose", "ms/frame", "frames/s", "CPU use (cores)", f"speed-up vs {REFERENCE}",
+                                "person found", f"px from {REFERENCE} (med / p90)", "jitter px (med / p95)"],
+                               rows, title=title)
     common.write_json(args.json, {"bench": "detector", "command": common.command_line(), "machine": machine,
-                                  "frames": len(frames), "results": results, "same_poses": same,
-                                  "tables": [table, line]})
+                                  "video": str(args.video), "frames": len(frames), "results": results,
+                                  "tables": [table]})
     return 0
 
 

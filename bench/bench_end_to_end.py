@@ -15,9 +15,10 @@ and reports the medians, frames/s and their ratio (target: pipeline <= 1.15 x de
 fit to the 2D keypoints (`model.refine`, on by default) costs.
 `--detect-fps F ...` adds, in the same alternation, `motionet video ... --detect-fps F` runs
 (detector on every k-th frame, `detectors.stride`), and every row says its real-time factor
-(frames/s over the video's own frame rate; >= 1 is real time). `--max-people N ...` does the
-same for `motionet video ... --max-people N` (BlazePose people tracked per tile; the default
-is 1, and the detector-only runs use the default).
+(frames/s over the video's own frame rate; >= 1 is real time). `--max-people N ...` and
+`--parallel-frames N ...` do the same for `motionet video ... --max-people N` (BlazePose people
+tracked per tile, default 1) and `... --parallel-frames N` (frames BlazePose works on at once,
+default 2); the detector-only runs use the defaults.
 The split by stage comes from one in-process run of the same pipeline functions the CLI calls
 (`motionet_cli.pipeline.run_video`: its StageTimings), plus a decode-only pass (`--child
 decode`) to show what decoding alone costs (in the pipeline it overlaps detection).
@@ -125,6 +126,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="also time motionet video with --detect-fps F (each F)")
     ap.add_argument("--max-people", type=int, nargs="*", default=[],
                     help="also time motionet video with --max-people N (each N)")
+    ap.add_argument("--parallel-frames", type=int, nargs="*", default=[],
+                    help="also time motionet video with --parallel-frames N (each N)")
     ap.add_argument("--child", choices=["detector", "decode", "pipeline"], help=argparse.SUPPRESS)
     ap.add_argument("--out-dir", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -161,6 +164,7 @@ def main(argv: list[str] | None = None) -> int:
         # Extra `motionet video` variants, timed in the same alternation: label -> CLI options.
         variants = {f"--detect-fps {f:g}": ["--detect-fps", str(f)] for f in args.detect_fps}
         variants |= {f"--max-people {n}": ["--max-people", str(n)] for n in args.max_people}
+        variants |= {f"--parallel-frames {n}": ["--parallel-frames", str(n)] for n in args.parallel_frames}
         variant_runs: dict[str, list[common.ChildRun]] = {v: [] for v in variants}
         for i in range(args.runs):
             pipe_runs.append(checked(common.run_child(cli), "motionet video"))
@@ -224,6 +228,8 @@ def main(argv: list[str] | None = None) -> int:
         "video_fps": video_fps,
         "detect_fps_wall_s": {str(f): [r.wall_s for r in variant_runs[f"--detect-fps {f:g}"]] for f in args.detect_fps},
         "max_people_wall_s": {str(n): [r.wall_s for r in variant_runs[f"--max-people {n}"]] for n in args.max_people},
+        "parallel_frames_wall_s": {str(n): [r.wall_s for r in variant_runs[f"--parallel-frames {n}"]]
+                                   for n in args.parallel_frames},
         "ratio": ratio, "target_ratio": TARGET_RATIO, "decode": decode.report, "split": s,
         "tables": [table, line, split_table],
     })

@@ -15,7 +15,9 @@ BlazePose runs at a few frames/s on 2 cores, so 10 minutes of video (18,000 fram
 about an hour; the default measures 1 and 2 minutes and extrapolates to 10 from the slope.
 `--detect-fps F` passes `--detect-fps F` to `motionet video` (the detector runs on every k-th
 frame; decoding, tracking, interpolation, the network and export still see every frame), which
-makes 5- and 10-minute runs affordable; the tables say when it was used.
+makes 5- and 10-minute runs affordable; the tables say when it was used. `--parallel-frames N`
+passes that option on too, and `--source-frames N` loops only the first N frames of the video
+(39 on the Sports2D clip: one person, before the second walks in).
 Keypoints: real OpenPose keypoints (../shared/data/openpose/motionet_example_0, looped back
 and forth) of each length in --keypoint-minutes at 30 fps run through the same functions as
 `motionet keypoints` (network, world alignment, foot IK, BVH export) in a child process.
@@ -49,13 +51,18 @@ def ping_pong(n: int, length: int) -> np.ndarray:
     return np.where(i < length, i, period - i)
 
 
-def write_long_video(source: Path, target: Path, minutes: float, size: tuple[int, int] = (1280, 720)) -> int:
-    """Loop `source` (resized to `size`) back and forth to `minutes` at 30 fps; returns frames."""
+def write_long_video(source: Path, target: Path, minutes: float, size: tuple[int, int] = (1280, 720),
+                     source_frames: int | None = None) -> int:
+    """Loop `source` (resized to `size`; its first `source_frames` frames, None = all) back and
+    forth to `minutes` at 30 fps; returns frames."""
+    import itertools
+
     import cv2
 
     from detectors.video import iter_frames
 
-    frames = [cv2.resize(f, size, interpolation=cv2.INTER_AREA) for f in iter_frames(source)]
+    frames = [cv2.resize(f, size, interpolation=cv2.INTER_AREA)
+              for f in itertools.islice(iter_frames(source), source_frames)]
     n = int(round(minutes * 60 * FPS))
     writer = cv2.VideoWriter(str(target), cv2.VideoWriter_fourcc(*"mp4v"), FPS, size)
     if not writer.isOpened():
@@ -116,6 +123,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--keypoint-minutes", type=float, nargs="*", default=[1.0, 5.0, 10.0])
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--detect-fps", type=float, default=None, help="pass --detect-fps to motionet video")
+    ap.add_argument("--parallel-frames", type=int, default=None, help="pass --parallel-frames N to motionet video")
+    ap.add_argument("--source-frames", type=int, default=None,
+                    help="loop only the first N frames of --video (39: Sports2D before a second person walks in)")
     ap.add_argument("--weights", type=Path, default=None)
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--child", choices=["keypoints", "write-video"], help=argparse.SUPPRESS)
@@ -126,7 +136,8 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(child_keypoints(args.keypoint_minutes[0], args.threads, args.weights, args.out_dir)))
         return 0
     if args.child == "write-video":  # in a child, so this process stays small (see ChildRun)
-        frames = write_long_video(args.video, args.out_dir / f"long_{args.minutes[0]:g}min.mp4", args.minutes[0])
+        frames = write_long_video(args.video, args.out_dir / f"long_{args.minutes[0]:g}min.mp4", args.minutes[0],
+                                  source_frames=args.source_frames)
         print(json.dumps({"frames": frames}))
         return 0
 
@@ -162,7 +173,8 @@ def main(argv: list[str] | None = None) -> int:
             video = tmp / f"long_{minutes:g}min.mp4"
             t0 = time.perf_counter()
             written = common.run_child(me + ["--child", "write-video", "--video", str(args.video), "--minutes",
-                                             str(minutes), "--out-dir", str(tmp)])
+                                             str(minutes), "--out-dir", str(tmp)]
+                                       + (["--source-frames", str(args.source_frames)] if args.source_frames else []))
             if written.returncode != 0:
                 raise SystemExit(f"writing the long video failed:\n{written.stderr_tail}")
             frames = written.report["frames"]
@@ -171,6 +183,8 @@ def main(argv: list[str] | None = None) -> int:
                                    "--threads", str(args.threads), "--weights", str(weights)]
             if args.detect_fps is not None:
                 cmd += ["--detect-fps", str(args.detect_fps)]
+            if args.parallel_frames is not None:
+                cmd += ["--parallel-frames", str(args.parallel_frames)]
             run = common.run_child(cmd, sample_every_s=1.0)
             video.unlink()
             if run.returncode != 0:
@@ -200,14 +214,17 @@ def main(argv: list[str] | None = None) -> int:
         tables.append(common.print_table(["minutes", "frames", "wall s", "frames/s", "peak RSS MB (wait4)",
                                           "peak VmHWM MB (sampled)", "growth MB per video minute"], rows,
                                          title=f"motionet video on a looped 1280x720 clip, {args.threads} threads"
-                                         + (f", --detect-fps {args.detect_fps:g}" if args.detect_fps else "")))
+                                         + (f", --detect-fps {args.detect_fps:g}" if args.detect_fps else "")
+                                         + (f", --parallel-frames {args.parallel_frames}" if args.parallel_frames else "")
+                                         + (f", first {args.source_frames} source frames" if args.source_frames else "")))
         verdict = "meets" if max(extrapolated, longest["peak_rss_mb"]) < TARGET_MB else "MISSES"
         line = (f"10-minute estimate {extrapolated:.0f} MB ({verdict} the < {TARGET_MB:.0f} MB target); "
                 f"growth between runs {between:.1f} MB/min, within the longest run {longest['slope_mb_per_min']:.1f} MB/min")
         print(line + "\n")
         tables.append(line)
     common.write_json(args.json, {"bench": "memory", "command": common.command_line(), "machine": machine,
-                                  "threads": args.threads, "detect_fps": args.detect_fps, "keypoints": kp_results, "video": video_results,
+                                  "threads": args.threads, "detect_fps": args.detect_fps,
+                                  "parallel_frames": args.parallel_frames, "source_frames": args.source_frames, "keypoints": kp_results, "video": video_results,
                                   "target_mb": TARGET_MB, "tables": tables})
     return 0
 

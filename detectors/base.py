@@ -37,7 +37,8 @@ class Detector(Protocol):
 
 
 def make_detector(name: str = DEFAULT_DETECTOR, model_path: Path | None = None,
-                  person: int | None = None, max_people: int | None = None) -> Detector:
+                  person: int | None = None, max_people: int | None = None,
+                  parallel_frames: int | None = None) -> Detector:
     """The detector called `name` ("blazepose", the default, or "onnx").
 
     model_path: the ONNX pose model, required for "onnx" (and only used by it).
@@ -45,22 +46,27 @@ def make_detector(name: str = DEFAULT_DETECTOR, model_path: Path | None = None,
         next, ... (see detectors.tracking).
     max_people: people BlazePose (which finds the people for both detectors) tracks at once per
         image tile; None = as many as `person` asks for, 1 by default (detectors.blazepose).
+    parallel_frames: consecutive frames BlazePose works on at once, each tile's trackers taking
+        turns; None = detectors.blazepose.PHASES (2), 1 = one tracker per tile.
     Raises InputError for an unknown name, a missing or unusable model, or a bad person number.
     """
     if person is not None and int(person) < 1:
         raise InputError(f"person must be 1 or more (1 = the most prominent person), got {person}")
     if max_people is not None and int(max_people) < 1:
         raise InputError(f"max people must be 1 or more, got {max_people}")
+    if parallel_frames is not None and int(parallel_frames) < 1:
+        raise InputError(f"parallel frames must be 1 or more, got {parallel_frames}")
     if name == "blazepose":
         if model_path is not None:
             raise InputError("a detector model is only used with the onnx detector", model_path)
-        from detectors.blazepose import BlazePoseDetector
+        from detectors.blazepose import PHASES, BlazePoseDetector
 
-        return BlazePoseDetector(person=person, max_people=max_people)
+        return BlazePoseDetector(person=person, max_people=max_people,
+                                 phases=PHASES if parallel_frames is None else int(parallel_frames))
     if name == "onnx":
         if model_path is None:
             raise InputError("the onnx detector needs a pose model file (FILE.onnx)")
         from detectors.onnx_pose import OnnxPoseDetector
 
-        return OnnxPoseDetector(Path(model_path), person=person, max_people=max_people)
+        return OnnxPoseDetector(Path(model_path), person=person, max_people=max_people, phases=parallel_frames)
     raise InputError(f"unknown detector {name!r}; choose one of: {', '.join(DETECTORS)}")

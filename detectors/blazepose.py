@@ -41,11 +41,13 @@ near 1 for occluded limbs, and the legacy solution does not fill `presence` at a
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
 
 import contextlib
 import functools
 import io
+import itertools
 import os
 import sys
 import zipfile
@@ -145,12 +147,15 @@ def _tasks_bundle() -> bytes:
 
 
 class PoseSource(Protocol):
-    """Per-frame BlazePose: RGB frame `(H, W, 3)` uint8 + timestamp in ms (increasing) ->
-    `(N, 33, 3)` landmarks: x, y px and visibility, one row per person found."""
+    """BlazePose per frame: RGB frame `(H, W, 3)` uint8 + timestamp in ms (increasing) ->
+    `(N, 33, 3)` landmarks: x, y px and visibility, one row per person found.
+    `stream` does the same for a sequence of frames, in order (and may work on several at once)."""
 
     description: str
 
     def __call__(self, rgb: np.ndarray, timestamp_ms: int) -> np.ndarray: ...
+
+    def stream(self, frames: Iterable[tuple[np.ndarray, int]]) -> Iterator[np.ndarray]: ...
 
     def close(self) -> None: ...
 
@@ -160,6 +165,20 @@ def _to_array(landmarks, width: int, height: int) -> np.ndarray:
                     dtype=np.float64).reshape(-1, 3)
 
 
+# Landmarkers per tile, taking alternate frames, so that consecutive frames are worked on at
+# once. One landmarker is one thread (TFLite runs it on one core): 38.7 -> 19.8 ms/frame on a
+# Sports2D tile with the person in it, each phase tracking at half the frame rate, landmarks
+# 1.9 px median (p90 7.2) from the one-landmarker run (bench/RESULTS.md).
+PHASES = 2
+# A tile whose landmarkers found nobody in their latest frames looks again only on every
+# SEARCH_EVERY-th frame: searching an empty tile (the person detector, every frame) costs
+# 32 ms/frame, about as much as tracking a person (40). Someone entering it is picked up at
+# most SEARCH_EVERY - 1 frames late, with a hole of PHASES - 1 frames after that (those frames
+# were handed out before the answer came back); people mostly come from the overlap with the
+# tile they were tracked in.
+SEARCH_EVERY = 3
+
+
 class TasksPoseSource:
     """People per frame from mediapipe.tasks PoseLandmarker in VIDEO mode (it re-detects on every
     frame while fewer than `max_people` are tracked, and tracks the others from their landmarks).
@@ -167,16 +186,21 @@ class TasksPoseSource:
     The person detector sees its input shrunk to 224 x 224; on a wide frame a standing adult
     is then ~40 px tall and is often missed (on the Sports2D clip: the first 8 frames, a
     woman's first 20, most of a flip). Wide frames are therefore cut into overlapping square
-    tiles (`tracking.tile_spans`), each with its own landmarker (its own tracking and
+    tiles (`tracking.tile_spans`), each with its own landmarkers (their own tracking and
     smoothing, so tiles stay fixed); poses of one person seen by two tiles are merged
-    (`tracking.merge_tile_poses`). Cost grows with the number of tiles.
-    `max_people` is per tile.
+    (`tracking.merge_tile_poses`). `max_people` is per tile.
+
+    Work is spread over `phases` landmarkers per tile (frame i goes to phase i % phases), each
+    with a thread of its own that takes its frames in order, so up to `phases` frames are in
+    flight at once (MediaPipe releases the GIL while it infers); tiles with nobody in them are
+    searched on every `search_every`-th frame only. Which landmarker sees which frame depends
+    only on the frame numbers and on earlier results, never on timing, so runs repeat exactly.
     """
 
     description = "mediapipe tasks PoseLandmarker (full), multi-person"
 
     def __init__(self, max_people: int = MAX_PEOPLE, min_confidence: float = MIN_CONFIDENCE,
-                 quiet: bool = True, tiles: bool = True):
+                 quiet: bool = True, tiles: bool = True, phases: int = PHASES, search_every: int = SEARCH_EVERY):
         import mediapipe as mp
         from mediapipe.tasks.python import BaseOptions, vision
 
@@ -189,50 +213,83 @@ class TasksPoseSource:
         self._create = vision.PoseLandmarker.create_from_options
         self._quiet = quiet
         self._tiles = tiles
+        self._phases = max(1, int(phases))
+        self._search_every = max(1, int(search_every))
         self._spans: list[tuple[int, int]] = []
         self._size: tuple[int, int] | None = None
-        self._landmarkers: list = []
-        self._pool: ThreadPoolExecutor | None = None
+        self._landmarkers: list[list] = []  # [tile][phase]
+        self._workers: list[list[ThreadPoolExecutor]] = []  # one thread per landmarker
+        self._recent: list[deque[bool]] = []  # per tile: found someone, its latest `phases` runs
+        self._frames = 0  # frames submitted
+        self._found_any = False
         with quiet_native_stderr(quiet):  # fail here, not mid-clip, if the bundle is unusable
-            self._landmarkers.append(self._create(self._options))
-        self._seen: list[bool] = []
+            self._all = [self._create(self._options)]
 
     def _layout(self, width: int, height: int) -> None:
         """Tiles for this frame size (set on the first frame; a clip has one size)."""
         self._size = (width, height)
         self._spans = tr.tile_spans(width, height) if self._tiles else [(0, width)]
         with quiet_native_stderr(self._quiet):
-            while len(self._landmarkers) < len(self._spans):
-                self._landmarkers.append(self._create(self._options))
-        self._seen = [False] * len(self._spans)
+            while len(self._all) < len(self._spans) * self._phases:
+                self._all.append(self._create(self._options))
+        self._landmarkers = [self._all[k * self._phases:(k + 1) * self._phases] for k in range(len(self._spans))]
+        self._workers = [[ThreadPoolExecutor(max_workers=1) for _ in range(self._phases)] for _ in self._spans]
+        self._recent = [deque([True], maxlen=self._phases) for _ in self._spans]  # search every tile first
 
     def __call__(self, rgb: np.ndarray, timestamp_ms: int) -> np.ndarray:
-        h, w = rgb.shape[:2]
-        if self._size is None:
-            self._layout(w, h)
-        elif self._size != (w, h):
-            raise ValueError(f"frame size changed from {self._size} to {(w, h)} mid-clip")
-        # The tiles run in parallel threads (MediaPipe releases the GIL while it infers): 1.92x
-        # faster detection on 2 cores with identical poses (bench/RESULTS.md). Silencing native
-        # stderr swaps fd 2 for the whole process, so it wraps all tiles at once.
-        with quiet_native_stderr(self._quiet and not all(self._seen)):
-            if len(self._spans) > 1:
-                if self._pool is None:
-                    self._pool = ThreadPoolExecutor(max_workers=len(self._spans))
-                found = list(self._pool.map(lambda k: self._detect_tile(k, rgb, timestamp_ms), range(len(self._spans))))
-            else:
-                found = [self._detect_tile(0, rgb, timestamp_ms)]
+        return next(self.stream([(rgb, timestamp_ms)]))
+
+    def stream(self, frames: Iterable[tuple[np.ndarray, int]]) -> Iterator[np.ndarray]:
+        """Poses per frame of `(RGB frame, timestamp ms)` pairs, in order, `phases` at a time.
+
+        Until the first pose is found, frames go one at a time with native stderr silenced:
+        MediaPipe prints its warnings at model creation and at the first pose of the process,
+        and fd 2 is process-wide, so nothing may run in the background while it is restored
+        for the caller's progress display."""
+        pending: deque[tuple[int, dict[int, Future]]] = deque()
+        for rgb, timestamp_ms in frames:
+            h, w = rgb.shape[:2]
+            if self._size is None:
+                self._layout(w, h)
+            elif self._size != (w, h):
+                raise ValueError(f"frame {self._frames}: frame size changed from {self._size} to {(w, h)} mid-clip")
+            if not self._found_any:
+                with quiet_native_stderr(self._quiet):
+                    poses = self._collect(*self._submit(rgb, timestamp_ms))
+                yield poses
+                continue
+            while len(pending) >= self._phases:
+                yield self._collect(*pending.popleft())
+            pending.append(self._submit(rgb, timestamp_ms))
+        while pending:
+            yield self._collect(*pending.popleft())
+
+    def _submit(self, rgb: np.ndarray, timestamp_ms: int) -> tuple[int, dict[int, Future]]:
+        """Start frame `self._frames` on its phase's landmarker in each tile worth searching."""
+        i, phase = self._frames, self._frames % self._phases
+        self._frames += 1
+        jobs = {}
+        for k in range(len(self._spans)):
+            if any(self._recent[k]) or i % self._search_every == 0:
+                jobs[k] = self._workers[k][phase].submit(self._detect_tile, k, phase, rgb, timestamp_ms)
+        return i, jobs
+
+    def _collect(self, i: int, jobs: dict[int, Future]) -> np.ndarray:
+        """Frame i's poses from its tiles, merged (waits for them)."""
         per_tile = []
-        for k, poses in enumerate(found):
-            self._seen[k] = self._seen[k] or bool(poses)
+        for k in range(len(self._spans)):
+            poses = jobs[k].result() if k in jobs else []
+            if k in jobs:
+                self._recent[k].append(bool(poses))
             per_tile.append(np.stack(poses) if poses else np.zeros((0, NUM_LANDMARKS, 3)))
+        self._found_any = self._found_any or any(len(p) for p in per_tile)
         if len(per_tile) == 1:
             return per_tile[0]
-        return tr.merge_tile_poses(per_tile, self._spans, w)
+        return tr.merge_tile_poses(per_tile, self._spans, self._size[0])
 
-    def _detect_tile(self, k: int, rgb: np.ndarray, timestamp_ms: int) -> list[np.ndarray]:
-        """Poses `(33, 3)` px found by tile k's landmarker, in full-frame coordinates."""
-        (x0, x1), landmarker = self._spans[k], self._landmarkers[k]
+    def _detect_tile(self, k: int, phase: int, rgb: np.ndarray, timestamp_ms: int) -> list[np.ndarray]:
+        """Poses `(33, 3)` px found by tile k's landmarker of `phase`, in full-frame coordinates."""
+        (x0, x1), landmarker = self._spans[k], self._landmarkers[k][phase]
         h = rgb.shape[0]
         tile = np.ascontiguousarray(rgb[:, x0:x1])
         image = self._mp.Image(image_format=self._mp.ImageFormat.SRGB, data=tile)
@@ -240,10 +297,11 @@ class TasksPoseSource:
         return [_to_array(p, x1 - x0, h) + np.array([x0, 0.0, 0.0]) for p in result.pose_landmarks]
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True)
-            self._pool = None
-        for landmarker in self._landmarkers:
+        for workers in self._workers:
+            for worker in workers:
+                worker.shutdown(wait=True)
+        self._workers = []
+        for landmarker in self._all:
             landmarker.close()
 
 
@@ -271,17 +329,22 @@ class LegacyPoseSource:
         h, w = rgb.shape[:2]
         return _to_array(result.pose_landmarks.landmark, w, h)[None]
 
+    def stream(self, frames: Iterable[tuple[np.ndarray, int]]) -> Iterator[np.ndarray]:
+        for rgb, timestamp_ms in frames:
+            yield self(rgb, timestamp_ms)
+
     def close(self) -> None:
         self._pose.close()
 
 
 def make_pose_source(max_people: int = MAX_PEOPLE, min_confidence: float = MIN_CONFIDENCE,
-                     quiet: bool = True, tiles: bool = True) -> PoseSource:
+                     quiet: bool = True, tiles: bool = True, phases: int = PHASES) -> PoseSource:
     """The multi-person Tasks source, or the legacy single-person one if it cannot be built.
     `tiles=False` runs one landmarker on the whole frame: about half the time, but people
-    under ~1/3 of the frame height are found late or not at all."""
+    under ~1/3 of the frame height are found late or not at all. `phases`: frames worked on
+    at once (TasksPoseSource)."""
     try:
-        return TasksPoseSource(max_people, min_confidence, quiet, tiles)
+        return TasksPoseSource(max_people, min_confidence, quiet, tiles, phases=phases)
     except (ImportError, RuntimeError, ValueError, OSError, AttributeError):
         return LegacyPoseSource(min_confidence, quiet)
 
@@ -341,11 +404,22 @@ def follow_person(frames: Iterable[np.ndarray], info: VideoInfo, source: PoseSou
     keypoints: list[np.ndarray] = []
     boxes: list[np.ndarray] = []
     scores: list[np.ndarray] = []
-    for i, (frame, ms) in enumerate(zip(frames, _timestamps(info.fps))):
+    in_flight: deque[np.ndarray] = deque()  # BGR frames handed to the source, not yet answered
+
+    def rgb_frames() -> Iterator[tuple[np.ndarray, int]]:
+        for frame, ms in zip(frames, _timestamps(info.fps)):
+            in_flight.append(frame)
+            yield cv2.cvtColor(frame, cv2.COLOR_BGR2RGB), ms
+
+    answers = source.stream(rgb_frames())
+    for i in itertools.count():
         try:
-            poses = source(cv2.cvtColor(frame, cv2.COLOR_BGR2RGB), ms)
-        except ValueError as exc:  # e.g. the frame size changed mid-stream
-            raise InputError(f"frame {i}: {exc}", info.path) from exc
+            poses = next(answers)
+        except StopIteration:
+            break
+        except ValueError as exc:  # e.g. the frame size changed mid-stream (the message says where)
+            raise InputError(str(exc), info.path) from exc
+        frame = in_flight.popleft()
         b = tr.boxes_from_points(poses) if len(poses) else np.zeros((0, 4))
         landmarks.append(poses)
         boxes.append(b)
@@ -383,6 +457,7 @@ class BlazePoseDetector:
         (1 by default, see MAX_PEOPLE: person 2 and beyond need the people who share a tile
         with someone tracked too, at ~1.65x the cost).
     tiles: split wide frames for the person detector (see TasksPoseSource); False is ~2x faster.
+    phases: consecutive frames worked on at once, each tile's trackers taking turns (PHASES).
     After `detect`, `last_choice` says whom it followed and `last_landmarks` holds their
     `(T, 33, 3)` raw landmarks.
     """
@@ -391,9 +466,10 @@ class BlazePoseDetector:
 
     def __init__(self, person: int | None = None, max_people: int | None = None,
                  min_confidence: float = MIN_CONFIDENCE, params: tr.TrackingParams = tr.DEFAULT_PARAMS,
-                 quiet: bool = True, tiles: bool = True):
+                 quiet: bool = True, tiles: bool = True, phases: int = PHASES):
         self.person = person
         self.tiles = tiles
+        self.phases = int(phases)
         self.max_people = people_per_tile(person, max_people)
         self.min_confidence = min_confidence
         self.params = params
@@ -403,7 +479,7 @@ class BlazePoseDetector:
 
     def detect(self, frames: Iterable[np.ndarray], info: VideoInfo,
                progress: Callable[[int], None] | None = None) -> Keypoints2D:
-        source = make_pose_source(self.max_people, self.min_confidence, self.quiet, self.tiles)
+        source = make_pose_source(self.max_people, self.min_confidence, self.quiet, self.tiles, self.phases)
         try:
             points, landmarks, choice = follow_person(frames, info, source, blazepose_keypoints,
                                                       self.person, progress, self.params)

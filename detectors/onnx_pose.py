@@ -278,13 +278,15 @@ class OnnxPoseDetector:
 
     def __init__(self, model_path: Path, person: int | None = None,
                  config: OnnxPoseConfig = DEFAULT_CONFIG, params: tr.TrackingParams = tr.DEFAULT_PARAMS,
-                 quiet: bool = True, max_people: int | None = None):
-        """max_people: people BlazePose tracks per tile (detectors.blazepose.people_per_tile)."""
-        from detectors.blazepose import people_per_tile
+                 quiet: bool = True, max_people: int | None = None, phases: int | None = None):
+        """max_people: people BlazePose tracks per tile (detectors.blazepose.people_per_tile);
+        phases: frames BlazePose works on at once (None = detectors.blazepose.PHASES)."""
+        from detectors.blazepose import PHASES, people_per_tile
 
         self.model = OnnxPoseModel(model_path, config)
         self.person = person
         self.max_people = people_per_tile(person, max_people)
+        self.phases = PHASES if phases is None else int(phases)
         self.params = params
         self.quiet = quiet
         self.last_choice = None
@@ -297,7 +299,7 @@ class OnnxPoseDetector:
                progress: Callable[[int], None] | None = None) -> Keypoints2D:
         from detectors.blazepose import follow_person, make_pose_source
 
-        source = make_pose_source(self.max_people, quiet=self.quiet)
+        source = make_pose_source(self.max_people, quiet=self.quiet, phases=self.phases)
         try:
             points, landmarks, choice = follow_person(frames, info, source, self._per_person, self.person,
                                               progress, self.params)

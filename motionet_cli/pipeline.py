@@ -87,6 +87,7 @@ class DetectorOptions:
     person: int | None = None
     detect_fps: float | None = None  # run the detector at most this often; None = every frame
     max_people: int | None = None  # BlazePose: people tracked per tile; None = the detector's choice
+    parallel_frames: int | None = None  # BlazePose: frames worked on at once; None = its default
 
 
 @dataclass(frozen=True)
@@ -601,7 +602,7 @@ def make_detector(options: DetectorOptions) -> Detector:
     from detectors.base import make_detector as _make
 
     return _make(options.name, model_path=options.model_path, person=options.person,
-                 max_people=options.max_people)
+                 max_people=options.max_people, parallel_frames=options.parallel_frames)
 
 
 def run_video(

@@ -148,17 +148,19 @@ def test_max_people_reaches_the_detector(tmp_path, capsys, monkeypatch):
     install_fake_video_stack(monkeypatch, FakePredictor())
     made = sys.modules["detectors.base"].made
     clip = write_fake_video(tmp_path / "dance.mp4", 5)
-    for extra, expected in (([], None), (["--max-people", "2"], 2), (["--person", "3"], None)):
+    for extra, expected in (([], (None, None)), (["--max-people", "2"], (2, None)), (["--person", "3"], (None, None)),
+                            (["--parallel-frames", "1"], (None, 1))):
         made.clear()
         code, _, err = run(capsys, "--quiet", clip, "-o", tmp_path / "a.bvh", *extra)
         assert code == 0, err
-        assert [m["max_people"] for m in made] == [expected], extra
+        assert [(m["max_people"], m["parallel_frames"]) for m in made] == [expected], extra
 
 
-def test_max_people_must_be_positive(tmp_path, capsys, predictor):
+@pytest.mark.parametrize("option", ["--max-people", "--parallel-frames"])
+def test_detector_counts_must_be_positive(tmp_path, capsys, predictor, option):
     clip = write_fake_video(tmp_path / "dance.mp4", 5)
-    code, _, err = run(capsys, "--quiet", clip, "-o", tmp_path / "a.bvh", "--max-people", "0")
-    assert_one_line_error(code, err, "--max-people", "1 or more")
+    code, _, err = run(capsys, "--quiet", clip, "-o", tmp_path / "a.bvh", option, "0")
+    assert_one_line_error(code, err, option, "1 or more")
     assert listing(tmp_path) == ["dance.mp4"]
 
 

@@ -160,6 +160,8 @@ def test_make_detector_rejects_bad_requests(tmp_path):
         make_detector("blazepose", model_path=tmp_path / "x.onnx")
     with pytest.raises(InputError, match="max people must be 1 or more"):
         make_detector("blazepose", max_people=0)
+    with pytest.raises(InputError, match="parallel frames must be 1 or more"):
+        make_detector("blazepose", parallel_frames=0)
 
 
 def test_blazepose_tracks_as_many_people_per_tile_as_the_rank_asked_for():
@@ -172,6 +174,7 @@ def test_blazepose_tracks_as_many_people_per_tile_as_the_rank_asked_for():
     assert make_detector(person=3).max_people == 3
     assert make_detector(person=3, max_people=2).max_people == 2
     assert make_detector(max_people=4).max_people == 4
+    assert make_detector().phases == 2 and make_detector(parallel_frames=1).phases == 1
 
 
 def test_make_detector_blazepose_is_lazy_and_named():

@@ -114,6 +114,10 @@ def video(
         int | None,
         typer.Option("--max-people", metavar="N", help="People BlazePose tracks at once in each image tile (default: 1, or N for --person N). More finds people who share a tile with someone else, at about 1.65x the detection time.", show_default=False, rich_help_panel=DETECT_PANEL),
     ] = None,
+    parallel_frames: Annotated[
+        int | None,
+        typer.Option("--parallel-frames", metavar="N", help="BlazePose works on N consecutive frames at once, each image tile's trackers taking turns (default: 2, about 1.3x faster on two cores; 1: one tracker per tile, slightly steadier keypoints).", show_default=False, rich_help_panel=DETECT_PANEL),
+    ] = None,
     save_keypoints: Annotated[
         Path | None,
         typer.Option("--save-keypoints", metavar="DIR", help="Also write the 2D keypoints as OpenPose BODY_25 JSON into DIR (new or empty; one subfolder per input when several).", show_default=False, rich_help_panel=DETECT_PANEL),
@@ -146,6 +150,8 @@ def video(
         raise CliError(f"--detect-fps must be positive, got {detect_fps}")
     if max_people is not None and max_people < 1:
         raise CliError(f"--max-people must be 1 or more, got {max_people}")
+    if parallel_frames is not None and parallel_frames < 1:
+        raise CliError(f"--parallel-frames must be 1 or more, got {parallel_frames}")
     check_input_file(detector_model, "--detector-model")
     check_input_file(weights, "--weights")
     infos = [P.check_video(p) for p in inputs]
@@ -153,7 +159,7 @@ def video(
     P.set_threads(threads)
 
     det = P.DetectorOptions(name=detector.value, model_path=detector_model, person=person, detect_fps=detect_fps,
-                             max_people=max_people)
+                             max_people=max_people, parallel_frames=parallel_frames)
     prepared = {job.input: (info, P.make_detector(det)) for job, info in zip(jobs, infos, strict=True)}
 
     def run_one(job: P.Job, predictor: P.Predictor, reporter: Reporter) -> P.PipelineResult:
