@@ -175,7 +175,8 @@ PHASES = 2
 # 32 ms/frame, about as much as tracking a person (40). Someone entering it is picked up at
 # most SEARCH_EVERY - 1 frames late, with a hole of PHASES - 1 frames after that (those frames
 # were handed out before the answer came back); people mostly come from the overlap with the
-# tile they were tracked in.
+# tile they were tracked in. Every 5th frame was 1.1x faster still, but on the Sports2D clip the
+# man's track then broke at the flip (found in 169 frames instead of 215, the landing a new track).
 SEARCH_EVERY = 3
 
 
