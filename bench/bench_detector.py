@@ -8,7 +8,8 @@ The first --frames frames are decoded into memory first, so only detection and t
 timed (`detectors.blazepose.follow_person`, as the detector calls it). `--bounce K` plays them
 forwards and backwards K times (motion stays continuous): `--frames 39 --bounce 4` gives 156
 frames of the Sports2D clip before the second person walks in, i.e. one person in a wide
-frame. Modes of `TasksPoseSource`, each from a fresh start (fresh landmarkers):
+frame; `--crop-x 300 1294` keeps only the columns 300-1293 (a square around that person: one
+tile, as for portrait or 4:3 video). Modes of `TasksPoseSource`, each from a fresh start (fresh landmarkers):
 - `2 people/tile` (before 2026-12-13 20:00): one landmarker per tile tracking up to 2 people,
   every tile on every frame;
 - `1 person/tile`: the same with one person per tile;
@@ -23,6 +24,7 @@ length of the keypoints' frame-to-frame acceleration (px/frame^2; detector noise
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import itertools
 import os
 import statistics
@@ -73,6 +75,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=90)
     ap.add_argument("--bounce", type=int, default=1, help="play the frames forwards and backwards K times")
     ap.add_argument("--runs", type=int, default=2)
+    ap.add_argument("--crop-x", type=int, nargs=2, metavar=("X0", "X1"), default=None,
+                    help="keep only pixel columns X0 .. X1-1 of every frame")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
 
@@ -81,6 +85,10 @@ def main(argv: list[str] | None = None) -> int:
     machine = common.machine_info()
     info = open_video(args.video)
     clip = list(itertools.islice(iter_frames(args.video), args.frames))
+    if args.crop_x:
+        x0, x1 = args.crop_x
+        clip = [np.ascontiguousarray(f[:, x0:x1]) for f in clip]
+        info = dataclasses.replace(info, width=clip[0].shape[1])
     frames = [f for k in range(args.bounce) for f in (clip if k % 2 == 0 else clip[::-1])]
     results, points = {}, {}
     for run in range(args.runs):  # modes alternate within each run
@@ -103,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
                      r["speedup_vs_reference"], f"{r['frames_found']}/{len(frames)}",
                      "" if mode == REFERENCE else f"{r['px_from_reference_median']:.1f} / {r['px_from_reference_p90']:.1f}",
                      f"{r['jitter_median']:.1f} / {r['jitter_p95']:.1f}"])
-    title = (f"{args.video.name} ({info.width}x{info.height}), first {len(clip)} frames"
+    title = (f"{args.video.name} ({info.width}x{info.height}{', cropped' if args.crop_x else ''}), first {len(clip)} frames"
              + (f" played back and forth {args.bounce}x ({len(frames)} frames)" if args.bounce > 1 else "")
              + f", {args.runs} runs")
     table = common.print_table(["BlazePose", "ms/frame", "frames/s", "CPU use (cores)", f"speed-up vs {REFERENCE}",

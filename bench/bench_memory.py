@@ -17,7 +17,8 @@ about an hour; the default measures 1 and 2 minutes and extrapolates to 10 from 
 frame; decoding, tracking, interpolation, the network and export still see every frame), which
 makes 5- and 10-minute runs affordable; the tables say when it was used. `--parallel-frames N`
 passes that option on too, and `--source-frames N` loops only the first N frames of the video
-(39 on the Sports2D clip: one person, before the second walks in).
+(39 on the Sports2D clip: one person, before the second walks in); `--crop-x X0 X1` keeps
+only those pixel columns (300 1294: a square around that person, one image tile).
 Keypoints: real OpenPose keypoints (../shared/data/openpose/motionet_example_0, looped back
 and forth) of each length in --keypoint-minutes at 30 fps run through the same functions as
 `motionet keypoints` (network, world alignment, foot IK, BVH export) in a child process.
@@ -52,17 +53,21 @@ def ping_pong(n: int, length: int) -> np.ndarray:
 
 
 def write_long_video(source: Path, target: Path, minutes: float, size: tuple[int, int] = (1280, 720),
-                     source_frames: int | None = None) -> int:
+                     source_frames: int | None = None, crop_x: tuple[int, int] | None = None) -> int:
     """Loop `source` (resized to `size`; its first `source_frames` frames, None = all) back and
-    forth to `minutes` at 30 fps; returns frames."""
+    forth to `minutes` at 30 fps; returns frames. `crop_x`: keep pixel columns x0 .. x1-1 first,
+    then resize to 720 px high at that aspect."""
     import itertools
 
     import cv2
 
     from detectors.video import iter_frames
 
-    frames = [cv2.resize(f, size, interpolation=cv2.INTER_AREA)
-              for f in itertools.islice(iter_frames(source), source_frames)]
+    frames = list(itertools.islice(iter_frames(source), source_frames))
+    if crop_x:
+        frames = [f[:, crop_x[0]:crop_x[1]] for f in frames]
+        size = (2 * round(360 * frames[0].shape[1] / frames[0].shape[0]), 720)
+    frames = [cv2.resize(f, size, interpolation=cv2.INTER_AREA) for f in frames]
     n = int(round(minutes * 60 * FPS))
     writer = cv2.VideoWriter(str(target), cv2.VideoWriter_fourcc(*"mp4v"), FPS, size)
     if not writer.isOpened():
@@ -126,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--parallel-frames", type=int, default=None, help="pass --parallel-frames N to motionet video")
     ap.add_argument("--source-frames", type=int, default=None,
                     help="loop only the first N frames of --video (39: Sports2D before a second person walks in)")
+    ap.add_argument("--crop-x", type=int, nargs=2, metavar=("X0", "X1"), default=None,
+                    help="keep only pixel columns X0 .. X1-1 of --video, then scale to 720 px high")
     ap.add_argument("--weights", type=Path, default=None)
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--child", choices=["keypoints", "write-video"], help=argparse.SUPPRESS)
@@ -137,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.child == "write-video":  # in a child, so this process stays small (see ChildRun)
         frames = write_long_video(args.video, args.out_dir / f"long_{args.minutes[0]:g}min.mp4", args.minutes[0],
-                                  source_frames=args.source_frames)
+                                  source_frames=args.source_frames, crop_x=args.crop_x)
         print(json.dumps({"frames": frames}))
         return 0
 
@@ -174,7 +181,8 @@ def main(argv: list[str] | None = None) -> int:
             t0 = time.perf_counter()
             written = common.run_child(me + ["--child", "write-video", "--video", str(args.video), "--minutes",
                                              str(minutes), "--out-dir", str(tmp)]
-                                       + (["--source-frames", str(args.source_frames)] if args.source_frames else []))
+                                       + (["--source-frames", str(args.source_frames)] if args.source_frames else [])
+                                       + (["--crop-x", *map(str, args.crop_x)] if args.crop_x else []))
             if written.returncode != 0:
                 raise SystemExit(f"writing the long video failed:\n{written.stderr_tail}")
             frames = written.report["frames"]
@@ -207,16 +215,19 @@ def main(argv: list[str] | None = None) -> int:
             between = (longest["peak_rss_mb"] - first["peak_rss_mb"]) / (longest["minutes"] - first["minutes"])
         else:
             between = longest["slope_mb_per_min"]
-        slope = max(between, longest["slope_mb_per_min"])  # the less favourable of the two estimates
+        # The less favourable of the two estimates, and never below 0: a short run's RSS trace
+        # can slope down (memory freed after loading), which must not extrapolate below its peak.
+        slope = max(between, longest["slope_mb_per_min"], 0.0)
         extrapolated = longest["peak_rss_mb"] + slope * (10.0 - longest["minutes"])
         if longest["minutes"] < 10:
             rows.append(["10 (extrapolated)", int(10 * 60 * FPS), "", "", extrapolated, "", slope])
         tables.append(common.print_table(["minutes", "frames", "wall s", "frames/s", "peak RSS MB (wait4)",
                                           "peak VmHWM MB (sampled)", "growth MB per video minute"], rows,
-                                         title=f"motionet video on a looped 1280x720 clip, {args.threads} threads"
+                                         title=f"motionet video on a looped {'cropped, 720 px high' if args.crop_x else '1280x720'} clip, {args.threads} threads"
                                          + (f", --detect-fps {args.detect_fps:g}" if args.detect_fps else "")
                                          + (f", --parallel-frames {args.parallel_frames}" if args.parallel_frames else "")
-                                         + (f", first {args.source_frames} source frames" if args.source_frames else "")))
+                                         + (f", first {args.source_frames} source frames" if args.source_frames else "")
+                                         + (f", columns {args.crop_x[0]}-{args.crop_x[1] - 1}" if args.crop_x else "")))
         verdict = "meets" if max(extrapolated, longest["peak_rss_mb"]) < TARGET_MB else "MISSES"
         line = (f"10-minute estimate {extrapolated:.0f} MB ({verdict} the < {TARGET_MB:.0f} MB target); "
                 f"growth between runs {between:.1f} MB/min, within the longest run {longest['slope_mb_per_min']:.1f} MB/min")
@@ -224,7 +235,8 @@ def main(argv: list[str] | None = None) -> int:
         tables.append(line)
     common.write_json(args.json, {"bench": "memory", "command": common.command_line(), "machine": machine,
                                   "threads": args.threads, "detect_fps": args.detect_fps,
-                                  "parallel_frames": args.parallel_frames, "source_frames": args.source_frames, "keypoints": kp_results, "video": video_results,
+                                  "parallel_frames": args.parallel_frames, "source_frames": args.source_frames,
+                                  "crop_x": args.crop_x, "keypoints": kp_results, "video": video_results,
                                   "target_mb": TARGET_MB, "tables": tables})
     return 0
 
