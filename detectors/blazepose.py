@@ -27,9 +27,10 @@ on the box (jumping jacks, a flip, the landing), found in 218 frames (missing 16
 finds 2 tracks, the second the walking woman, frames 39-201 without a gap (with one person per
 tile she is lost while she shares the man's tile). The tiny far figure is never detected.
 
-Speed (this 2-core machine; median ms/frame over 70 Sports2D frames, the tiles in two threads):
-Tasks tracking 1 person per tile (the default) 41, 2 per tile 70; on the whole frame 39 and 73
-(see MAX_PEOPLE for why tracking more people costs that much). Downscaling
+Speed (this 2-core machine, `bench/bench_detector.py`, ms/frame): one person in a wide frame
+(two tiles) 32.9 by default, 44.1 with one tracker per tile, 75.0 with two people per tile;
+two people 43.4 / 46.7 / 75.9; one person in a square frame (one tile) 23.2 / 40.4 / 69.7. See
+MAX_PEOPLE, PHASES and SEARCH_EVERY for where the differences come from. Downscaling
 frames by 2 before inference gave no reliable gain (the models see 224 / 256 px inputs
 anyway) and moved landmarks by 3.5 px median (p90 16 px), so frames are used at full size.
 
@@ -41,9 +42,6 @@ near 1 for occluded limbs, and the legacy solution does not fill `presence` at a
 
 from __future__ import annotations
 
-from collections import deque
-from concurrent.futures import Future, ThreadPoolExecutor
-
 import contextlib
 import functools
 import io
@@ -51,7 +49,9 @@ import itertools
 import os
 import sys
 import zipfile
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -66,10 +66,11 @@ from detectors.video import VideoInfo
 from model.errors import InputError
 
 NUM_LANDMARKS = 33
+MIN_CONFIDENCE = 0.5  # detection / presence / tracking thresholds (MediaPipe's defaults)
 # People tracked at once per tile. While a landmarker tracks fewer than this, it runs the person
 # detector again on every frame, so 2 per tile with one person in each costs the detector plus a
-# landmark run per tile and frame. On sports2d_demo.mp4 (230 frames, two people in two tiles),
-# 1 per tile: 12.3 s against 20.3 s for 2 (1.65x), the same person followed (218 vs 219 frames)
+# landmark run per tile and frame. On sports2d_demo.mp4 (230 frames, two people in two tiles,
+# one tracker per tile), 1 per tile: 12.3 s against 20.3 s for 2 (1.65x), the same person followed (218 vs 219 frames)
 # and smoother landmarks (median 2D acceleration 3.9 vs 5.9 px/frame^2, p95 44 vs 74), the
 # landmark model following its own tracked ROI instead of a fresh detection each frame.
 # The price: of two people inside one tile only the first found is followed (`--max-people 2`).
@@ -80,7 +81,7 @@ def people_per_tile(person: int | None, max_people: int | None) -> int:
     """People each tile's landmarker tracks: `max_people` when given, else as many as the
     `person` rank asked for (a second person must be tracked too to be ranked), at least MAX_PEOPLE."""
     return int(max_people) if max_people is not None else max(MAX_PEOPLE, int(person or 1))
-MIN_CONFIDENCE = 0.5  # detection / presence / tracking thresholds (MediaPipe's defaults)
+
 
 # The Tasks bundle's member names and each model's input range (RGB 0-255 -> (v - mean) / std).
 _DETECTOR_FILE = ("pose_detection", "pose_detection.tflite", "pose_detector.tflite", 127.5, 127.5)
