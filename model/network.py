@@ -111,7 +111,9 @@ class RotationEncoder(nn.Module):
         h = self.expand(torch.cat([x, bones[:, :, None].expand(-1, -1, T)], dim=1))
         for branches in self.stages:
             h = h + sum(branch(h) for branch in branches)
-        out = self.head(h).transpose(1, 2)  # (B, T, C)
+        # (B, T, C), made contiguous: the quaternion norm over the last axis of the transposed
+        # view is ~20x slower on CPU (1.5 ms against 0.08 for a 300-frame batch of two clips).
+        out = self.head(h).transpose(1, 2).contiguous()
         B = out.shape[0]
         quats = Q.qnormalize(out[..., : S.NUM_ROTATED * 4].reshape(B, T, S.NUM_ROTATED, 4))
         depth = DEPTH_PRIOR * torch.exp(out[..., S.NUM_ROTATED * 4].clamp(-5.0, 5.0))
