@@ -67,3 +67,47 @@ def test_real_footage_end_to_end(tmp_path, capsys, weights, shared_dir, monkeypa
     assert len(list((tmp_path / "kp").glob("demo_*_keypoints.json"))) == 40
     assert "person 1 of" in captured.out  # the detector's account of whom it followed
     assert "884×496 px" in captured.out
+
+
+@pytest.mark.slow
+@pytest.mark.shared
+def test_ctrl_c_while_blazepose_works_on_two_frames_at_once(tmp_path, weights, shared_dir):
+    """A real SIGINT mid-detection, with the trackers' threads busy: exit 130 within seconds,
+    one line, no traceback, nothing written."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    cap = cv2.VideoCapture(str(shared_dir / "data" / "video" / "sports2d_demo.mp4"))
+    frames = []
+    while len(frames) < 120:
+        ok, f = cap.read()
+        assert ok
+        frames.append(cv2.resize(f, (884, 496), interpolation=cv2.INTER_AREA))
+    cap.release()
+    clip = write_video(tmp_path / "demo.mp4", frames + frames[::-1])  # ~8 s of detection here
+    repo = Path(__file__).resolve().parents[1]
+    # Restore SIGINT's default: shells without job control (CI) start jobs with it ignored.
+    proc = subprocess.Popen([sys.executable, "-m", "motionet_cli.app", "video", str(clip), "-o", str(tmp_path / "a.bvh"),
+                             "--weights", str(weights)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            cwd=repo, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        lines = []
+        for line in proc.stderr:
+            lines.append(line)
+            if line.startswith("detecting"):
+                break
+        time.sleep(3.0)  # well into the clip: frames are in flight on the tracker threads
+        assert proc.poll() is None, "".join(lines)
+        sent = time.perf_counter()
+        proc.send_signal(signal.SIGINT)
+        rest = proc.communicate(timeout=30)[1]
+        took = time.perf_counter() - sent
+    finally:
+        proc.kill()
+    err = "".join(lines) + rest
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "motionet: interrupted" and "Traceback" not in err, err
+    assert took < 10.0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["demo.mp4"]
