@@ -59,10 +59,9 @@ def make_detector(name: str = DEFAULT_DETECTOR, model_path: Path | None = None,
     if name == "blazepose":
         if model_path is not None:
             raise InputError("a detector model is only used with the onnx detector", model_path)
-        from detectors.blazepose import PHASES, BlazePoseDetector
+        from detectors.blazepose import BlazePoseDetector
 
-        return BlazePoseDetector(person=person, max_people=max_people,
-                                 phases=PHASES if parallel_frames is None else int(parallel_frames))
+        return BlazePoseDetector(person=person, max_people=max_people, phases=parallel_frames)
     if name == "onnx":
         if model_path is None:
             raise InputError("the onnx detector needs a pose model file (FILE.onnx)")

@@ -280,8 +280,9 @@ class TasksPoseSource:
         """Frame i's poses from its tiles, merged (waits for them)."""
         per_tile = []
         for k in range(len(self._spans)):
-            poses = jobs[k].result() if k in jobs else []
-            if k in jobs:
+            poses = []
+            if k in jobs:  # searched this frame
+                poses = jobs[k].result()
                 self._recent[k].append(bool(poses))
             per_tile.append(np.stack(poses) if poses else np.zeros((0, NUM_LANDMARKS, 3)))
         self._found_any = self._found_any or any(len(p) for p in per_tile)
@@ -459,7 +460,7 @@ class BlazePoseDetector:
         (1 by default, see MAX_PEOPLE: person 2 and beyond need the people who share a tile
         with someone tracked too, at ~1.65x the cost).
     tiles: split wide frames for the person detector (see TasksPoseSource); False is ~2x faster.
-    phases: consecutive frames worked on at once, each tile's trackers taking turns (PHASES).
+    phases: consecutive frames worked on at once, each tile's trackers taking turns; None = PHASES.
     After `detect`, `last_choice` says whom it followed and `last_landmarks` holds their
     `(T, 33, 3)` raw landmarks.
     """
@@ -468,10 +469,10 @@ class BlazePoseDetector:
 
     def __init__(self, person: int | None = None, max_people: int | None = None,
                  min_confidence: float = MIN_CONFIDENCE, params: tr.TrackingParams = tr.DEFAULT_PARAMS,
-                 quiet: bool = True, tiles: bool = True, phases: int = PHASES):
+                 quiet: bool = True, tiles: bool = True, phases: int | None = None):
         self.person = person
         self.tiles = tiles
-        self.phases = int(phases)
+        self.phases = PHASES if phases is None else int(phases)
         self.max_people = people_per_tile(person, max_people)
         self.min_confidence = min_confidence
         self.params = params
