@@ -13,8 +13,11 @@ tile, as for portrait or 4:3 video). Modes of `TasksPoseSource`, each from a fre
 - `2 people/tile` (before 2026-12-13 20:00): one landmarker per tile tracking up to 2 people,
   every tile on every frame;
 - `1 person/tile`: the same with one person per tile;
-- `default`: one person per tile, PHASES landmarkers per tile on alternate frames, empty tiles
-  searched every SEARCH_EVERY-th frame.
+- `default`: one person per tile, PHASES landmarkers per tile on alternate frames, tiles run
+  as `detectors.tile_schedule` says (tracking while they are the best view of someone, else
+  searched on every SEARCH_EVERY-th frame, or on every frame where someone was lost).
+`--shift-x N` moves every frame N px to the right (black on the left): `--shift-x 241` puts the
+Sports2D man in the middle of the frame, across the two tiles, as in most filmed videos.
 Reported per mode: wall ms per frame (median over --runs), CPU use (process CPU seconds / wall),
 frames in which the followed person was found, the 2D distance of their keypoints from the
 `1 person/tile` run (median and p90 px over joints both found), and jitter: the median and p95
@@ -77,6 +80,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=2)
     ap.add_argument("--crop-x", type=int, nargs=2, metavar=("X0", "X1"), default=None,
                     help="keep only pixel columns X0 .. X1-1 of every frame")
+    ap.add_argument("--shift-x", type=int, default=0, metavar="N",
+                    help="move every frame N px to the right, black on the left")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
 
@@ -89,6 +94,9 @@ def main(argv: list[str] | None = None) -> int:
         x0, x1 = args.crop_x
         clip = [np.ascontiguousarray(f[:, x0:x1]) for f in clip]
         info = dataclasses.replace(info, width=clip[0].shape[1])
+    if args.shift_x:
+        clip = [np.concatenate([np.zeros_like(f[:, :args.shift_x]), f[:, :f.shape[1] - args.shift_x]], axis=1)
+                for f in clip]
     frames = [f for k in range(args.bounce) for f in (clip if k % 2 == 0 else clip[::-1])]
     results, points = {}, {}
     for run in range(args.runs):  # modes alternate within each run
@@ -111,7 +119,8 @@ def main(argv: list[str] | None = None) -> int:
                      r["speedup_vs_reference"], f"{r['frames_found']}/{len(frames)}",
                      "" if mode == REFERENCE else f"{r['px_from_reference_median']:.1f} / {r['px_from_reference_p90']:.1f}",
                      f"{r['jitter_median']:.1f} / {r['jitter_p95']:.1f}"])
-    title = (f"{args.video.name} ({info.width}x{info.height}{', cropped' if args.crop_x else ''}), first {len(clip)} frames"
+    title = (f"{args.video.name} ({info.width}x{info.height}{', cropped' if args.crop_x else ''}"
+             f"{f', shifted {args.shift_x} px' if args.shift_x else ''}), first {len(clip)} frames"
              + (f" played back and forth {args.bounce}x ({len(frames)} frames)" if args.bounce > 1 else "")
              + f", {args.runs} runs")
     table = common.print_table(["BlazePose", "ms/frame", "frames/s", "CPU use (cores)", f"speed-up vs {REFERENCE}",

@@ -18,7 +18,9 @@ frame; decoding, tracking, interpolation, the network and export still see every
 makes 5- and 10-minute runs affordable; the tables say when it was used. `--parallel-frames N`
 passes that option on too, and `--source-frames N` loops only the first N frames of the video
 (39 on the Sports2D clip: one person, before the second walks in); `--crop-x X0 X1` keeps
-only those pixel columns (300 1294: a square around that person, one image tile).
+only those pixel columns (300 1294: a square around that person, one image tile), and
+`--shift-x N` moves the frames N px to the right first, black on the left (241: that person in
+the middle of the frame, across both image tiles, as in most filmed videos).
 Keypoints: real OpenPose keypoints (../shared/data/openpose/motionet_example_0, looped back
 and forth) of each length in --keypoint-minutes at 30 fps run through the same functions as
 `motionet keypoints` (network, world alignment, foot IK, BVH export) in a child process.
@@ -53,10 +55,12 @@ def ping_pong(n: int, length: int) -> np.ndarray:
 
 
 def write_long_video(source: Path, target: Path, minutes: float, size: tuple[int, int] = (1280, 720),
-                     source_frames: int | None = None, crop_x: tuple[int, int] | None = None) -> int:
+                     source_frames: int | None = None, crop_x: tuple[int, int] | None = None,
+                     shift_x: int = 0) -> int:
     """Loop `source` (resized to `size`; its first `source_frames` frames, None = all) back and
     forth to `minutes` at 30 fps; returns frames. `crop_x`: keep pixel columns x0 .. x1-1 first,
-    then resize to 720 px high at that aspect."""
+    then resize to 720 px high at that aspect; `shift_x`: move the frames that many px right
+    (black on the left) before either."""
     import itertools
 
     import cv2
@@ -64,6 +68,8 @@ def write_long_video(source: Path, target: Path, minutes: float, size: tuple[int
     from detectors.video import iter_frames
 
     frames = list(itertools.islice(iter_frames(source), source_frames))
+    if shift_x:
+        frames = [np.concatenate([np.zeros_like(f[:, :shift_x]), f[:, :f.shape[1] - shift_x]], axis=1) for f in frames]
     if crop_x:
         frames = [f[:, crop_x[0]:crop_x[1]] for f in frames]
         size = (2 * round(360 * frames[0].shape[1] / frames[0].shape[0]), 720)
@@ -133,6 +139,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="loop only the first N frames of --video (39: Sports2D before a second person walks in)")
     ap.add_argument("--crop-x", type=int, nargs=2, metavar=("X0", "X1"), default=None,
                     help="keep only pixel columns X0 .. X1-1 of --video, then scale to 720 px high")
+    ap.add_argument("--shift-x", type=int, default=0, metavar="N",
+                    help="move the source frames N px to the right (black on the left)")
     ap.add_argument("--weights", type=Path, default=None)
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--child", choices=["keypoints", "write-video"], help=argparse.SUPPRESS)
@@ -144,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.child == "write-video":  # in a child, so this process stays small (see ChildRun)
         frames = write_long_video(args.video, args.out_dir / f"long_{args.minutes[0]:g}min.mp4", args.minutes[0],
-                                  source_frames=args.source_frames, crop_x=args.crop_x)
+                                  source_frames=args.source_frames, crop_x=args.crop_x, shift_x=args.shift_x)
         print(json.dumps({"frames": frames}))
         return 0
 
@@ -182,7 +190,8 @@ def main(argv: list[str] | None = None) -> int:
             written = common.run_child(me + ["--child", "write-video", "--video", str(args.video), "--minutes",
                                              str(minutes), "--out-dir", str(tmp)]
                                        + (["--source-frames", str(args.source_frames)] if args.source_frames else [])
-                                       + (["--crop-x", *map(str, args.crop_x)] if args.crop_x else []))
+                                       + (["--crop-x", *map(str, args.crop_x)] if args.crop_x else [])
+                                       + (["--shift-x", str(args.shift_x)] if args.shift_x else []))
             if written.returncode != 0:
                 raise SystemExit(f"writing the long video failed:\n{written.stderr_tail}")
             frames = written.report["frames"]
@@ -227,7 +236,8 @@ def main(argv: list[str] | None = None) -> int:
                                          + (f", --detect-fps {args.detect_fps:g}" if args.detect_fps else "")
                                          + (f", --parallel-frames {args.parallel_frames}" if args.parallel_frames else "")
                                          + (f", first {args.source_frames} source frames" if args.source_frames else "")
-                                         + (f", columns {args.crop_x[0]}-{args.crop_x[1] - 1}" if args.crop_x else "")))
+                                         + (f", columns {args.crop_x[0]}-{args.crop_x[1] - 1}" if args.crop_x else "")
+                                         + (f", shifted {args.shift_x} px" if args.shift_x else "")))
         verdict = "meets" if max(extrapolated, longest["peak_rss_mb"]) < TARGET_MB else "MISSES"
         line = (f"10-minute estimate {extrapolated:.0f} MB ({verdict} the < {TARGET_MB:.0f} MB target); "
                 f"growth between runs {between:.1f} MB/min, within the longest run {longest['slope_mb_per_min']:.1f} MB/min")
@@ -236,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
     common.write_json(args.json, {"bench": "memory", "command": common.command_line(), "machine": machine,
                                   "threads": args.threads, "detect_fps": args.detect_fps,
                                   "parallel_frames": args.parallel_frames, "source_frames": args.source_frames,
-                                  "crop_x": args.crop_x, "keypoints": kp_results, "video": video_results,
+                                  "crop_x": args.crop_x, "shift_x": args.shift_x, "keypoints": kp_results, "video": video_results,
                                   "target_mb": TARGET_MB, "tables": tables})
     return 0
 

@@ -62,6 +62,7 @@ import numpy as np
 from detectors import layouts
 from detectors import tracking as tr
 from detectors.keypoints import Keypoints2D
+from detectors.tile_schedule import TileSchedule
 from detectors.video import VideoInfo
 from model.errors import InputError
 
@@ -171,14 +172,19 @@ def _to_array(landmarks, width: int, height: int) -> np.ndarray:
 # Sports2D tile with the person in it, each phase tracking at half the frame rate, landmarks
 # 1.9 px median (p90 7.2) from the one-landmarker run (bench/RESULTS.md).
 PHASES = 2
-# A tile whose landmarkers found nobody in their latest frames looks again only on every
-# SEARCH_EVERY-th frame: searching an empty tile (the person detector, every frame) costs
-# 32 ms/frame, about as much as tracking a person (40). Someone entering it is picked up at
-# most SEARCH_EVERY - 1 frames late, with a hole of PHASES - 1 frames after that (those frames
-# were handed out before the answer came back); people mostly come from the overlap with the
-# tile they were tracked in. Every 5th frame was 1.1x faster still, but on the Sports2D clip the
-# man's track then broke at the flip (found in 169 frames instead of 215, the landing a new track).
-SEARCH_EVERY = 3
+# Tiles that are the best view of nobody are searched for people (the person detector on the
+# whole tile) only on every SEARCH_EVERY-th frame: a search costs about as much as tracking a
+# person (32 vs 40 ms/frame on one core). Someone entering such a tile is picked up at most
+# SEARCH_EVERY - 1 frames late, with a hole of PHASES - 1 frames after that (those frames were
+# handed out before the answer came back): on the Sports2D clip the walking woman is found from
+# frame 42 instead of 39 with every 3rd frame, and one person in a wide frame is detected 1.09x
+# faster (30.4 vs 33.2 ms/frame). Where someone was lost, tiles are searched on every frame for
+# LOST_GRACE frames (before that rule, every 5th frame broke the Sports2D man's track at his
+# flip); a tile holding only a copy of someone tracked elsewhere on every COPY_SEARCH_EVERY-th.
+# See detectors.tile_schedule.
+SEARCH_EVERY = 6
+COPY_SEARCH_EVERY = 10
+LOST_GRACE = 30
 
 
 class TasksPoseSource:
@@ -194,15 +200,18 @@ class TasksPoseSource:
 
     Work is spread over `phases` landmarkers per tile (frame i goes to phase i % phases), each
     with a thread of its own that takes its frames in order, so up to `phases` frames are in
-    flight at once (MediaPipe releases the GIL while it infers); tiles with nobody in them are
-    searched on every `search_every`-th frame only. Which landmarker sees which frame depends
-    only on the frame numbers and on earlier results, never on timing, so runs repeat exactly.
+    flight at once (MediaPipe releases the GIL while it infers). `detectors.tile_schedule` says
+    which tiles run on which frame: a tile tracks while it is the best view of someone, and is
+    otherwise searched on every `search_every`-th frame, or on every frame for `lost_grace`
+    frames where someone was lost. Which landmarker sees which frame depends only on the frame
+    numbers and on earlier results, never on timing, so runs repeat exactly.
     """
 
     description = "mediapipe tasks PoseLandmarker (full), multi-person"
 
     def __init__(self, max_people: int = MAX_PEOPLE, min_confidence: float = MIN_CONFIDENCE,
-                 quiet: bool = True, tiles: bool = True, phases: int = PHASES, search_every: int = SEARCH_EVERY):
+                 quiet: bool = True, tiles: bool = True, phases: int = PHASES, search_every: int = SEARCH_EVERY,
+                 copy_search_every: int = COPY_SEARCH_EVERY, lost_grace: int = LOST_GRACE):
         import mediapipe as mp
         from mediapipe.tasks.python import BaseOptions, vision
 
@@ -216,12 +225,13 @@ class TasksPoseSource:
         self._quiet = quiet
         self._tiles = tiles
         self._phases = max(1, int(phases))
-        self._search_every = max(1, int(search_every))
+        self._max_people = int(max_people)
+        self._search = (int(search_every), int(copy_search_every), int(lost_grace))
         self._spans: list[tuple[int, int]] = []
         self._size: tuple[int, int] | None = None
         self._landmarkers: list[list] = []  # [tile][phase]
         self._workers: list[list[ThreadPoolExecutor]] = []  # one thread per landmarker
-        self._recent: list[deque[bool]] = []  # per tile: found someone, its latest `phases` runs
+        self._schedule: TileSchedule | None = None
         self._frames = 0  # frames submitted
         self._found_any = False
         with quiet_native_stderr(quiet):  # fail here, not mid-clip, if the bundle is unusable
@@ -236,7 +246,7 @@ class TasksPoseSource:
                 self._all.append(self._create(self._options))
         self._landmarkers = [self._all[k * self._phases:(k + 1) * self._phases] for k in range(len(self._spans))]
         self._workers = [[ThreadPoolExecutor(max_workers=1) for _ in range(self._phases)] for _ in self._spans]
-        self._recent = [deque([True], maxlen=self._phases) for _ in self._spans]  # search every tile first
+        self._schedule = TileSchedule(self._spans, width, self._phases, self._max_people, *self._search)
 
     def __call__(self, rgb: np.ndarray, timestamp_ms: int) -> np.ndarray:
         return next(self.stream([(rgb, timestamp_ms)]))
@@ -267,28 +277,24 @@ class TasksPoseSource:
             yield self._collect(*pending.popleft())
 
     def _submit(self, rgb: np.ndarray, timestamp_ms: int) -> tuple[int, dict[int, Future]]:
-        """Start frame `self._frames` on its phase's landmarker in each tile worth searching."""
+        """Start frame `self._frames` on its phase's landmarker in each tile the schedule runs."""
         i, phase = self._frames, self._frames % self._phases
         self._frames += 1
         jobs = {}
         for k in range(len(self._spans)):
-            if any(self._recent[k]) or i % self._search_every == 0:
+            if self._schedule.runs(k, i):
                 jobs[k] = self._workers[k][phase].submit(self._detect_tile, k, phase, rgb, timestamp_ms)
         return i, jobs
 
     def _collect(self, i: int, jobs: dict[int, Future]) -> np.ndarray:
         """Frame i's poses from its tiles, merged (waits for them)."""
-        per_tile = []
-        for k in range(len(self._spans)):
-            poses = []
-            if k in jobs:  # searched this frame
-                poses = jobs[k].result()
-                self._recent[k].append(bool(poses))
-            per_tile.append(np.stack(poses) if poses else np.zeros((0, NUM_LANDMARKS, 3)))
-        self._found_any = self._found_any or any(len(p) for p in per_tile)
-        if len(per_tile) == 1:
-            return per_tile[0]
-        return tr.merge_tile_poses(per_tile, self._spans, self._size[0])
+        per_tile = {}
+        for k, job in jobs.items():
+            poses = job.result()
+            per_tile[k] = np.stack(poses) if poses else np.zeros((0, NUM_LANDMARKS, 3))
+        merged = self._schedule.record(i, per_tile)
+        self._found_any = self._found_any or len(merged) > 0
+        return merged
 
     def _detect_tile(self, k: int, phase: int, rgb: np.ndarray, timestamp_ms: int) -> list[np.ndarray]:
         """Poses `(33, 3)` px found by tile k's landmarker of `phase`, in full-frame coordinates."""

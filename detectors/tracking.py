@@ -18,7 +18,7 @@ and changes size within a few frames) are then stitched end to start (`stitch_tr
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -274,31 +274,48 @@ def tile_spans(width: int, height: int, min_overlap: float = 0.2, max_aspect: fl
     return [(int(x0), int(x0) + side) for x0 in starts]
 
 
+def is_cut(box: np.ndarray, span: tuple[int, int], width: int) -> bool:
+    """Whether a pose's box `(x0, y0, x1, y1)` px reaches (within 1 % of the tile side) an edge
+    of its tile `span` that is not the frame's own edge: the person goes on outside the tile."""
+    x0, x1 = span
+    margin = 0.01 * (x1 - x0)
+    return bool((x0 > 0 and box[0] < x0 + margin) or (x1 < width and box[2] > x1 - margin))
+
+
 def merge_tile_poses(per_tile: Sequence[np.ndarray], spans: Sequence[tuple[int, int]], width: int,
                      same_person_iou: float = 0.3) -> np.ndarray:
-    """One list of poses `(N, K, 3)` (frame px + confidence) from each tile's `(N_i, K, 3)`.
+    """One list of poses `(N, K, 3)` (frame px + confidence) from each tile's `(N_i, K, 3)`
+    (see merge_tile_poses_by_tile)."""
+    return merge_tile_poses_by_tile(per_tile, spans, width, same_person_iou)[0]
+
+
+def merge_tile_poses_by_tile(per_tile: Sequence[np.ndarray], spans: Sequence[tuple[int, int]], width: int,
+                             same_person_iou: float = 0.3,
+                             preferred: Collection[int] = ()) -> tuple[np.ndarray, np.ndarray]:
+    """Poses `(N, K, 3)` kept from each tile's `(N_i, K, 3)`, and the tile each came from `(N,)`.
 
     A person in the overlap is seen by two tiles; a pose whose box overlaps (IoU above
     `same_person_iou`) a pose already kept from another tile is that person again and dropped.
     Poses are kept in order of preference: not cut by their tile's inner edge (a cut pose has
-    its limbs guessed outside the tile), then by mean confidence. Poses within one tile are
-    distinct people (the landmarker's own output) and never merged.
+    its limbs guessed outside the tile), then from a `preferred` tile (the caller passes the
+    tiles kept in the previous frame: each tile has its own smoothing filter, so a person handed
+    back and forth between two tiles on alternate frames jitters), then by mean confidence.
+    Poses within one tile are distinct people (the landmarker's own output) and never merged.
     """
     k = next((p.shape[1] for p in per_tile if p.ndim == 3), 0)
-    items: list[tuple[bool, float, int, np.ndarray, np.ndarray]] = []
+    items: list[tuple[bool, bool, float, int, np.ndarray, np.ndarray]] = []
     for tile, ((x0, x1), poses) in enumerate(zip(spans, per_tile, strict=True)):
         if len(poses) == 0:
             continue
         boxes = boxes_from_points(poses)
-        margin = 0.01 * (x1 - x0)
         for pose, box in zip(poses, boxes):
-            cut = (x0 > 0 and box[0] < x0 + margin) or (x1 < width and box[2] > x1 - margin)
-            items.append((bool(cut), -float(np.mean(pose[:, 2])), tile, pose, box))
-    items.sort(key=lambda it: (it[0], it[1], it[2]))
+            items.append((is_cut(box, (x0, x1), width), tile not in preferred, -float(np.mean(pose[:, 2])),
+                          tile, pose, box))
+    items.sort(key=lambda it: it[:4])
     kept: list[tuple[int, np.ndarray, np.ndarray]] = []
-    for _, _, tile, pose, box in items:
+    for *_, tile, pose, box in items:
         if all(t == tile or box_iou(box[None], b[None])[0, 0] <= same_person_iou for t, _, b in kept):
             kept.append((tile, pose, box))
     if not kept:
-        return np.zeros((0, k, 3))
-    return np.stack([pose for _, pose, _ in kept])
+        return np.zeros((0, k, 3)), np.zeros(0, dtype=int)
+    return np.stack([pose for _, pose, _ in kept]), np.array([tile for tile, _, _ in kept], dtype=int)

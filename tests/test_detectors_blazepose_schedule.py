@@ -10,6 +10,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from scipy import ndimage
 
 from detectors import tracking as tr
 
@@ -19,14 +20,16 @@ RIGHT = (1200, 200, 1400, 700)
 
 
 class FakeLandmarker:
-    """Finds one pose spanning the bright rectangle of its tile, if any; logs frame timestamps."""
+    """Finds a pose spanning each bright rectangle of its input (largest first, at most
+    `num_poses`); logs the frame timestamps it saw."""
 
     active = 0
     most_active = 0
     lock = threading.Lock()
 
-    def __init__(self, log: list):
+    def __init__(self, log: list, num_poses: int):
         self.seen: list[int] = []
+        self.num_poses = num_poses
         log.append(self)
 
     def detect_for_video(self, image, timestamp_ms: int):
@@ -37,16 +40,17 @@ class FakeLandmarker:
         self.seen.append(timestamp_ms)
         time.sleep(0.003)  # long enough for the other landmarkers' work to overlap
         pixels = image.numpy_view()
-        ys, xs = np.nonzero(pixels[..., 0] > 128)
+        h, w = pixels.shape[:2]
+        labels, n = ndimage.label(pixels[..., 0] > 128)
         poses = []
-        if len(xs):
-            h, w = pixels.shape[:2]
-            u = np.linspace(xs.min(), xs.max(), 33) / w
-            v = np.linspace(ys.min(), ys.max(), 33) / h
-            poses = [[SimpleNamespace(x=a, y=b, visibility=0.9) for a, b in zip(u, v)]]
+        for rows, cols in ndimage.find_objects(labels):
+            u = np.linspace(cols.start, cols.stop - 1, 33) / w
+            v = np.linspace(rows.start, rows.stop - 1, 33) / h
+            poses.append((rows.stop - rows.start, [SimpleNamespace(x=a, y=b, visibility=0.9) for a, b in zip(u, v)]))
+        poses.sort(key=lambda p: -p[0])
         with FakeLandmarker.lock:
             FakeLandmarker.active -= 1
-        return SimpleNamespace(pose_landmarks=poses)
+        return SimpleNamespace(pose_landmarks=[p for _, p in poses[:self.num_poses]])
 
     def close(self):
         pass
@@ -61,7 +65,8 @@ def make_source(monkeypatch):
     from detectors.blazepose import TasksPoseSource
 
     made: list[FakeLandmarker] = []
-    monkeypatch.setattr(vision.PoseLandmarker, "create_from_options", staticmethod(lambda options: FakeLandmarker(made)))
+    monkeypatch.setattr(vision.PoseLandmarker, "create_from_options",
+                        staticmethod(lambda options: FakeLandmarker(made, options.num_poses)))
     FakeLandmarker.most_active = 0
 
     def make(**kwargs):
@@ -87,14 +92,17 @@ def frames_seen(landmarker: FakeLandmarker, n: int) -> list[int]:
     return [index[ms] for ms in landmarker.seen]
 
 
+def run(source, frames) -> list[np.ndarray]:
+    try:
+        return list(source.stream(zip(frames, timestamps(len(frames)))))
+    finally:
+        source.close()
+
+
 def test_frames_alternate_between_phases_and_answers_keep_frame_order(make_source):
     source, made = make_source(phases=2, search_every=3)
     n = 12
-    frames = [frame(LEFT) for _ in range(n)]
-    try:
-        out = list(source.stream(zip(frames, timestamps(n))))
-    finally:
-        source.close()
+    out = run(source, [frame(LEFT) for _ in range(n)])
     assert tr.tile_spans(W, H) == [(0, 900), (700, 1600)] and len(made) == 4
     assert len(out) == n
     for poses in out:  # one person, where the rectangle is, every frame
@@ -103,27 +111,35 @@ def test_frames_alternate_between_phases_and_answers_keep_frame_order(make_sourc
     left_even, left_odd, right_even, right_odd = made
     assert frames_seen(left_even, n) == list(range(0, n, 2))  # the busy tile: every frame, in turns
     assert frames_seen(left_odd, n) == list(range(1, n, 2))
-    # The empty tile: searched on its first frames, then only on every 3rd.
+    # The empty tile: searched on its first frames (until two answers without anyone, the
+    # second frame handed out before the first answer came back), then only on every 3rd.
     right = sorted(frames_seen(right_even, n) + frames_seen(right_odd, n))
-    later = [i for i in right if i > 2]
-    assert later == list(range(3, n, 3)), right
+    assert right == [0, 1, 2] + list(range(3, n, 3)), right
     assert 1 < FakeLandmarker.most_active <= 4  # frames really were worked on at once
 
 
 def test_someone_entering_an_empty_tile_is_found_on_its_next_search_frame(make_source):
     source, made = make_source(phases=2, search_every=3)
     n, enters = 15, 7
-    frames = [frame(LEFT, RIGHT) if i >= enters else frame(LEFT) for i in range(n)]
-    try:
-        out = list(source.stream(zip(frames, timestamps(n))))
-    finally:
-        source.close()
+    out = run(source, [frame(LEFT, RIGHT) if i >= enters else frame(LEFT) for i in range(n)])
     counts = [len(p) for p in out]
     assert counts[:enters] == [1] * enters
     assert counts[enters:9] == [1, 1]  # frame 9 is the first search frame from frame 7 on
     # Frame 10 was handed out before frame 9's answer came back (two frames in flight), so it
     # still searched on the old answers: a one-frame hole, then every frame.
     assert counts[9:] == [2, 1] + [2] * (n - 11)
+
+
+def test_someone_across_the_tile_boundary_is_tracked_by_one_tile(make_source):
+    across = (600, 200, 1000, 700)  # in neither tile whole (they overlap in x 700-900)
+    source, made = make_source(phases=2, search_every=3)
+    n = 12
+    out = run(source, [frame(across) for _ in range(n)])
+    assert [len(p) for p in out] == [1] * n  # one person, not two
+    seen = [sorted(frames_seen(made[2 * k], n) + frames_seen(made[2 * k + 1], n)) for k in (0, 1)]
+    # the two cut copies are equally confident: the first tile's is kept and tracks; the other
+    # holds only a copy and is searched on every COPY_SEARCH_EVERY-th (10th) frame
+    assert seen == [list(range(n)), [0, 1, 2, 10]], seen
 
 
 def test_one_phase_and_search_every_frame_is_the_plain_schedule(make_source):

@@ -194,3 +194,33 @@ def test_merge_tile_poses_keeps_the_uncut_view_of_a_person_in_the_overlap():
     assert has(whole) and not has(cut)  # the uncut view wins over the higher-scored cut one
     assert has(other) and has(close)
     assert tr.merge_tile_poses([np.zeros((0, 4, 3)), np.zeros((0, 4, 3))], spans, 1768).shape == (0, 4, 3)
+
+
+def test_merge_says_which_tile_each_pose_came_from():
+    spans = [(0, 994), (774, 1768)]
+    whole = _pose(np.array([300, 100, 500, 500]), 0.6)
+    cut = _pose(np.array([770, 100, 960, 500]), 0.95)  # tile 1's cut view of a person ...
+    inside = _pose(np.array([780, 105, 960, 505]), 0.7)  # ... whom tile 0 sees whole
+    poses, tiles = tr.merge_tile_poses_by_tile([np.stack([whole, inside]), cut[None]], spans, 1768)
+    assert tiles.tolist() == [0, 0]  # tile 1's copy is dropped
+    assert np.array_equal(poses[0], inside) and np.array_equal(poses[1], whole)  # more confident first
+    poses, tiles = tr.merge_tile_poses_by_tile([np.zeros((0, 4, 3))] * 2, spans, 1768)
+    assert poses.shape == (0, 4, 3) and tiles.shape == (0,)
+
+
+def test_merge_keeps_a_person_with_the_preferred_tile_unless_only_that_view_is_cut():
+    spans = [(0, 994), (774, 1768)]
+    left = _pose(np.array([700, 100, 990, 500]), 0.6)  # cut by tile 0's edge at 994
+    right = _pose(np.array([776, 100, 990, 500]), 0.9)  # cut by tile 1's edge at 774
+    poses, tiles = tr.merge_tile_poses_by_tile([left[None], right[None]], spans, 1768, preferred={0})
+    assert tiles.tolist() == [0]  # both cut: the preferred tile, though less confident
+    whole = _pose(np.array([800, 100, 960, 500]), 0.5)  # uncut in tile 1
+    poses, tiles = tr.merge_tile_poses_by_tile([left[None], whole[None]], spans, 1768, preferred={0})
+    assert tiles.tolist() == [1] and np.array_equal(poses[0], whole)
+
+
+def test_is_cut_only_at_a_tile_edge_inside_the_frame():
+    assert tr.is_cut(np.array([770, 0, 900, 10]), (774, 1768), 1768)  # past tile 1's left edge
+    assert not tr.is_cut(np.array([0, 0, 100, 10]), (0, 994), 1768)  # the frame's own edge
+    assert tr.is_cut(np.array([800, 0, 990, 10]), (0, 994), 1768)  # within 1 % of 994
+    assert not tr.is_cut(np.array([800, 0, 980, 10]), (0, 994), 1768)
