@@ -24,13 +24,15 @@ a 16:9 frame high. All people found in each frame become candidate boxes;
 persistent by default). On sports2d_demo.mp4 (1768 x 994, 230 frames): person 1 is the man
 on the box (jumping jacks, a flip, the landing), found in 218 frames (missing 169-175,
 179-180 mid-flip and 227-229 behind the tree); `--person 2` tracks two people per tile and
-finds 2 tracks, the second the walking woman, frames 39-201 without a gap (with one person per
-tile she is lost while she shares the man's tile). The tiny far figure is never detected.
+finds 2 tracks, the second the walking woman, frames 42-200 but 43 (with one person per tile she is
+lost while she shares the man's tile). The tiny far figure is never detected.
 
 Speed (this 2-core machine, `bench/bench_detector.py`, ms/frame): one person in a wide frame
-(two tiles) 32.9 by default, 44.1 with one tracker per tile, 75.0 with two people per tile;
-two people 43.4 / 46.7 / 75.9; one person in a square frame (one tile) 23.2 / 40.4 / 69.7. See
-MAX_PEOPLE, PHASES and SEARCH_EVERY for where the differences come from. Downscaling
+(two tiles) 29.1 by default, 44.1 with one tracker per tile on every frame, 75.0 with two
+people per tile; the same person in the middle of the frame (across both tiles) 30.4 / 43.1 /
+75.7; two people 41.7 / 46.6 / 77.3; one person in a square frame (one tile) 23.9 / 41.2 / 70.9.
+See MAX_PEOPLE, PHASES, SEARCH_EVERY and `detectors.tile_schedule` for where the differences
+come from. Downscaling
 frames by 2 before inference gave no reliable gain (the models see 224 / 256 px inputs
 anyway) and moved landmarks by 3.5 px median (p90 16 px), so frames are used at full size.
 

@@ -131,3 +131,31 @@ def test_tasks_bundle_is_built_from_the_wheel(shared_dir):
         assert sorted(z.namelist()) == ["pose_detector.tflite", "pose_landmarks_detector.tflite"]
         assert all(i.compress_type == zipfile.ZIP_STORED for i in z.infolist())
     TasksPoseSource().close()  # the Tasks API accepts it
+
+
+def test_a_person_across_both_tiles_is_tracked_by_one_tile_at_a_time(shared_dir, monkeypatch):
+    """The man moved to the middle of the frame (frames 0-38 shifted 241 px right), across both
+    image tiles (x 0-994 and 774-1768): one track, and about one tile run per frame (before
+    detectors/tile_schedule.py both tiles tracked him on every frame: 78 runs for 39 frames)."""
+    video = shared_dir / "data" / "video" / "sports2d_demo.mp4"
+    frames = iter_frames(video)
+    try:
+        first = list(itertools.islice(frames, 39))
+    finally:
+        frames.close()
+    shift = 241
+    moved = [np.concatenate([np.zeros_like(f[:, :shift]), f[:, :-shift]], axis=1) for f in first]
+    runs = []
+    original = TasksPoseSource._detect_tile
+
+    def counted(self, k, phase, rgb, timestamp_ms):
+        runs.append(k)
+        return original(self, k, phase, rgb, timestamp_ms)
+
+    monkeypatch.setattr(TasksPoseSource, "_detect_tile", counted)
+    det = BlazePoseDetector()
+    kp = det.detect(iter(moved), open_video(video))
+    assert det.last_choice.people == 1 and det.last_choice.frames_found == len(moved)
+    assert len(runs) <= 1.4 * len(moved), len(runs)  # measured: 48 (22 + 26, handed over)
+    xy = kp.xy[kp.confidence > 0.5]
+    assert _inside(xy, MAN + np.array([shift - 100, 0, shift + 100, 0]))  # the man, moved (he moves ~60 px)
