@@ -41,8 +41,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common  # noqa: E402
 
 MODES = {  # TasksPoseSource keyword arguments
-    "2 people/tile": {"max_people": 2, "phases": 1, "search_every": 1},
-    "1 person/tile": {"max_people": 1, "phases": 1, "search_every": 1},
+    "2 people/tile": {"max_people": 2, "phases": 1, "search_every": 1, "copy_search_every": 1},
+    "1 person/tile": {"max_people": 1, "phases": 1, "search_every": 1, "copy_search_every": 1},
     "default": {},
 }
 REFERENCE = "1 person/tile"

@@ -28,9 +28,9 @@ finds 2 tracks, the second the walking woman, frames 42-200 but 43 (with one per
 lost while she shares the man's tile). The tiny far figure is never detected.
 
 Speed (this 2-core machine, `bench/bench_detector.py`, ms/frame): one person in a wide frame
-(two tiles) 29.1 by default, 44.1 with one tracker per tile on every frame, 75.0 with two
-people per tile; the same person in the middle of the frame (across both tiles) 30.4 / 43.1 /
-75.7; two people 41.7 / 46.6 / 77.3; one person in a square frame (one tile) 23.9 / 41.2 / 70.9.
+(two tiles) 29.6 by default, 44.4 with one tracker per tile on every frame, 75.1 with two
+people per tile; the same person in the middle of the frame (across both tiles) 30.8 / 46.4 /
+75.7; two people 41.5 / 46.2 / 76.1; one person in a square frame (one tile) 23.7 / 41.1 / 70.9.
 See MAX_PEOPLE, PHASES, SEARCH_EVERY and `detectors.tile_schedule` for where the differences
 come from. Downscaling
 frames by 2 before inference gave no reliable gain (the models see 224 / 256 px inputs
