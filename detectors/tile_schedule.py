@@ -75,18 +75,17 @@ class TileSchedule:
         return any(x0 <= x < x1 and i - lost_at <= self.lost_grace for x, lost_at in self._lost)
 
     def record(self, i: int, per_tile: dict[int, np.ndarray]) -> np.ndarray:
-        """Frame i's poses `(N_k, K, 3)` from each tile that ran (`runs`) -> merged poses."""
-        ran = [np.asarray(per_tile[k]) if k in per_tile else None for k in range(len(self.spans))]
-        k_points = next((p.shape[1] for p in ran if p is not None and p.ndim == 3 and len(p)), 0)
+        """Frame i's poses `(N_k, K, 3)` px from each tile that ran (`runs`; `(0, K, 3)` where it
+        found nobody) -> merged poses."""
+        k_points = next((p.shape[1] for p in per_tile.values()), 0)
         empty = np.zeros((0, k_points, 3))
-        poses, tiles = tr.merge_tile_poses_by_tile([p if p is not None and len(p) else empty for p in ran],
+        poses, tiles = tr.merge_tile_poses_by_tile([per_tile.get(k, empty) for k in range(len(self.spans))],
                                                    self.spans, self.width, preferred=self._previous_tiles)
         self._previous_tiles = set(tiles.tolist())
-        for k, answer in enumerate(ran):
-            if answer is not None:
-                kept = bool((tiles == k).any())
-                self._kept[k].append(kept)
-                self._full_of_copies[k] = not kept and len(answer) >= self.max_people
+        for k, answer in per_tile.items():
+            kept = bool((tiles == k).any())
+            self._kept[k].append(kept)
+            self._full_of_copies[k] = not kept and len(answer) >= self.max_people
         self._update_lost(i, tr.boxes_from_points(poses) if len(poses) else np.zeros((0, 4)))
         return poses
 
