@@ -30,13 +30,33 @@ class NetworkConfig:
     # grows geometrically at no extra cost, which gives E_Q the longer context that resolves
     # depth ambiguities. 1 = the paper's undilated blocks.
     dilation_growth: int = 1
+    # Explicit per-stage dilations; overrides dilation_growth when given (a grown network keeps
+    # its trained stages undilated and adds a dilated one: `model.train` --init-from).
+    dilations: tuple[int, ...] | None = None
     skeleton_layers: int = 3
     dropout: float = 0.1
     disc_channels: int = 32
     features: int = 2  # preprocessing version (preprocess.NUM_FEATURES)
 
+    def __post_init__(self):
+        if self.dilations is not None:  # checkpoints store lists
+            object.__setattr__(self, "dilations", tuple(int(d) for d in self.dilations))
+            if len(self.dilations) != self.stages or min(self.dilations) < 1:
+                raise ValueError(f"dilations {self.dilations} do not give one dilation >= 1 per stage ({self.stages})")
+
+    def stage_dilations(self) -> tuple[int, ...]:
+        """Dilation of each E_Q stage's k > 1 kernels."""
+        if self.dilations is not None:
+            return self.dilations
+        return tuple(self.dilation_growth**i for i in range(self.stages))
+
     def to_dict(self) -> dict:
-        return asdict(self)
+        d = asdict(self)
+        if d["dilations"] is None:
+            del d["dilations"]  # files from before per-stage dilations compare equal
+        else:
+            d["dilations"] = list(d["dilations"])
+        return d
 
 
 def conv_block(c_in: int, c_out: int, kernel: int, dropout: float, dilation: int = 1) -> nn.Sequential:
@@ -96,8 +116,8 @@ class RotationEncoder(nn.Module):
         c = cfg.channels
         self.expand = conv_block(NUM_FEATURES[cfg.features] + S.NUM_BONES, c, 1, cfg.dropout)
         self.stages = nn.ModuleList(
-            nn.ModuleList(conv_block(c, c, k, cfg.dropout, cfg.dilation_growth**i if k > 1 else 1) for k in (5, 3, 1))
-            for i in range(cfg.stages)
+            nn.ModuleList(conv_block(c, c, k, cfg.dropout, dilation if k > 1 else 1) for k in (5, 3, 1))
+            for dilation in cfg.stage_dilations()
         )
         self.head = nn.Conv1d(c, S.NUM_ROTATED * 4 + 1 + 2, 1)
         with torch.no_grad():  # start near identity rotations
@@ -180,5 +200,5 @@ def count_parameters(module: nn.Module) -> int:
 
 def receptive_field(cfg: NetworkConfig) -> int:
     """Frames of input that influence one output frame of E_Q."""
-    return 1 + 4 * sum(cfg.dilation_growth**i for i in range(cfg.stages))
+    return 1 + 4 * sum(cfg.stage_dilations())
 

@@ -38,6 +38,10 @@ class TrainConfig:
     channels: int = 128  # best accuracy per CPU-minute here (weights/README.md)
     stages: int = 2
     dilation_growth: int = 1  # see NetworkConfig
+    dilations: tuple[int, ...] | None = None  # see NetworkConfig
+    # Start from this checkpoint's or weights file's network (fine-tuning, or growing it by more
+    # E_Q stages) instead of from scratch; the optimiser and schedule start fresh.
+    init_from: str | None = None
     dropout: float = 0.1
     features: int = 2  # preprocessing version
     seed: int = 0
@@ -59,10 +63,13 @@ class TrainConfig:
         d = {k: v for k, v in d.items() if k in known}
         d["weights"] = L.LossWeights(**d.get("weights", {}))
         d["data"], d["val"] = tuple(d["data"]), tuple(d.get("val", ()))
+        if d.get("dilations") is not None:
+            d["dilations"] = tuple(d["dilations"])
         return TrainConfig(**d)
 
     def network_config(self) -> NetworkConfig:
-        return NetworkConfig(channels=self.channels, stages=self.stages, dilation_growth=self.dilation_growth, dropout=self.dropout, features=self.features)
+        return NetworkConfig(channels=self.channels, stages=self.stages, dilation_growth=self.dilation_growth,
+                             dilations=self.dilations, dropout=self.dropout, features=self.features)
 
 
 @dataclass(frozen=True)
@@ -250,12 +257,42 @@ class Trainer:
 
         try:
             stored = NetworkConfig(**{"features": 1, **obj["network_config"]})  # older files lack newer fields
-        except TypeError as exc:  # a field this version does not know
+        except (TypeError, ValueError) as exc:  # a field this version does not know, or a bad value
             raise InputError(f"checkpoint has an unknown network configuration ({exc})", path) from exc
         if stored.to_dict() != self.cfg.network_config().to_dict():
             raise InputError("checkpoint was trained with a different network configuration", path)
         self.load(obj)
         return True
+
+    def initialise_from(self, path: Path) -> None:
+        """Warm start from another run's network: every tensor of the file must fit this
+        network (same width, preprocessing and feature statistics), and this network may have
+        more E_Q stages than the file. Those new stages start with BatchNorm scales of zero, so
+        they add nothing at first and the grown network computes exactly what the file's did
+        (a zero-initialised residual branch). A checkpoint's discriminator is taken too."""
+        from .errors import InputError
+
+        obj = CK.load_dict(path)
+        source = {k: v.float() if v.is_floating_point() else v for k, v in obj["model"].items()}
+        own = self.net.state_dict()
+        wrong = [k for k, v in source.items() if k not in own or own[k].shape != v.shape]
+        if wrong:
+            raise InputError(f"cannot start from this network: {len(wrong)} tensors do not fit, e.g. {wrong[0]} "
+                             "(width, preprocessing or stage count differ)", path)
+        new = [k for k in own if k not in source]
+        if any(not k.startswith("rotation.stages.") for k in new):
+            raise InputError(f"cannot start from this network: it lacks {new[0]}", path)
+        self.net.load_state_dict({**own, **source})
+        with torch.no_grad():
+            for i, branches in enumerate(self.net.rotation.stages):
+                if any(k.startswith(f"rotation.stages.{i}.") for k in new):
+                    for block in branches:
+                        block[1].weight.zero_()  # the block's BatchNorm
+                        block[1].bias.zero_()
+        disc = obj.get("disc")
+        if disc is not None and all(k in self.disc.state_dict() and self.disc.state_dict()[k].shape == v.shape for k, v in disc.items()):
+            self.disc.load_state_dict(disc)
+        self.reporter.message(f"starting from {path} ({len(new)} new tensors)")
 
     # ------------------------------------------------------------ steps
     def _lr(self) -> float:
@@ -308,7 +345,9 @@ class Trainer:
     def fit(self, resume: bool = False) -> TrainResult:
         torch.backends.cudnn.benchmark = False
         resumed = self.resume() if resume else False
-        if not resumed:
+        if not resumed and self.cfg.init_from:
+            self.initialise_from(Path(self.cfg.init_from))
+        elif not resumed:
             compute_feature_stats(self.net, self.sampler)
         if self.world > 1:
             self.net = nn.parallel.DistributedDataParallel(self.net)

@@ -164,6 +164,19 @@ def test_detector_counts_must_be_positive(tmp_path, capsys, predictor, option):
     assert listing(tmp_path) == ["dance.mp4"]
 
 
+@pytest.mark.parametrize("extra, expected", [
+    (["--dilations", "1,x"], "--dilations"),
+    (["--dilations", "1,0"], "--dilations"),
+    (["--dropout", "1.5"], "--dropout"),
+    (["--init-from", "{tmp}/missing.pt"], "missing.pt"),
+])
+def test_train_option_errors_are_one_line_before_any_data_loads(tmp_path, capsys, extra, expected):
+    extra = [e.replace("{tmp}", str(tmp_path)) for e in extra]
+    code, _, err = run(capsys, "train", "--data", tmp_path, "--out", tmp_path / "run", *extra)
+    assert_one_line_error(code, err, expected.replace("{tmp}", str(tmp_path)))
+    assert not (tmp_path / "run").exists()
+
+
 # ------------------------------------------------------------------------------- user errors
 
 

@@ -232,3 +232,64 @@ def test_resume_accepts_older_configs_and_refuses_unknown_ones(tmp_path, library
     CK.save_atomic({**obj, "network_config": {**obj["network_config"], "experts": 4}}, out / "last.pt")
     with pytest.raises(InputError, match="unknown network configuration"):
         Trainer(TrainConfig(data=(), out=str(out), epochs=3, **SMALL), library=library).fit(resume=True)
+
+
+def test_explicit_stage_dilations_set_the_receptive_field():
+    from model.network import receptive_field
+
+    cfg = NetworkConfig(channels=16, stages=3, dilations=[1, 1, 3])  # a list, as a checkpoint stores it
+    assert cfg.dilations == (1, 1, 3) and cfg.stage_dilations() == (1, 1, 3)
+    assert receptive_field(cfg) == 1 + 4 * (1 + 1 + 3)  # k=5 reaches 2 * dilation frames either side
+    net = MotioNet(cfg)
+    assert [branches[0][0].dilation for branches in net.rotation.stages] == [(1,), (1,), (3,)]
+    assert NetworkConfig(**cfg.to_dict()) == cfg
+    # without explicit dilations the stored config is what older files hold (they compare equal)
+    assert "dilations" not in NetworkConfig().to_dict()
+    with pytest.raises(ValueError, match="one dilation"):
+        NetworkConfig(stages=2, dilations=(1, 1, 3))
+    with pytest.raises(ValueError):
+        NetworkConfig(stages=1, dilations=(0,))
+
+
+def test_init_from_grows_a_trained_network_without_changing_its_output(tmp_path, library):
+    small = dict(SMALL, stages=2)
+    Trainer(TrainConfig(data=(), out=str(tmp_path / "base"), epochs=1, **small), library=library).fit()
+    base = CK.network_from_dict(CK.load_dict(tmp_path / "base" / "last.pt"))
+    grown_cfg = TrainConfig(data=(), out=str(tmp_path / "grown"), epochs=1, init_from=str(tmp_path / "base" / "last.pt"),
+                            dilations=(1, 1, 3), dropout=0.0, **{**small, "stages": 3})
+    grown = Trainer(grown_cfg, library=library)
+    grown.initialise_from(tmp_path / "base" / "last.pt")
+    grown.net.eval()
+    b = grown.sampler.sample(2, frames=40)
+    with torch.no_grad():
+        for a, c in zip(base(b.uv, b.confidence), grown.net(b.uv, b.confidence)):
+            assert torch.equal(a, c)  # the new stage adds exactly zero at first
+        # feature statistics come from the file, not from a fresh estimate
+        assert torch.equal(grown.net.norm.mean, base.norm.mean)
+    # ... and it trains: the new stage's BatchNorm scales move away from zero
+    grown.net.train()
+    for _ in range(3):
+        grown.train_step()
+    assert float(grown.net.rotation.stages[2][0][1].weight.detach().abs().sum()) > 0
+    # fit() with init_from starts from the file (no feature statistics recomputed) and saves the grown config
+    fitted = Trainer(grown_cfg, library=library)
+    fitted.fit()
+    saved = CK.load_dict(tmp_path / "grown" / "last.pt")
+    assert saved["network_config"]["dilations"] == [1, 1, 3] and saved["network_config"]["dropout"] == 0.0
+    assert torch.equal(CK.network_from_dict(saved).norm.std, base.norm.std)
+
+
+def test_init_from_refuses_a_network_that_does_not_fit(tmp_path, library):
+    Trainer(TrainConfig(data=(), out=str(tmp_path / "base"), epochs=1, **SMALL), library=library).fit()
+    source = tmp_path / "base" / "last.pt"
+    wider = Trainer(TrainConfig(data=(), out=str(tmp_path / "w"), epochs=1, init_from=str(source), **{**SMALL, "channels": 48}),
+                    library=library)
+    with pytest.raises(InputError, match="do not fit") as info:
+        wider.fit()
+    assert "last.pt" in str(info.value)
+    # fewer stages than the file: the file's extra stage has nowhere to go
+    two = tmp_path / "two"
+    Trainer(TrainConfig(data=(), out=str(two), epochs=1, **{**SMALL, "stages": 2}), library=library).fit()
+    one = Trainer(TrainConfig(data=(), out=str(tmp_path / "o"), epochs=1, init_from=str(two / "last.pt"), **SMALL), library=library)
+    with pytest.raises(InputError, match="do not fit"):
+        one.fit()

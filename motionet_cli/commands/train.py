@@ -23,12 +23,26 @@ EPILOG = """\
   [green]motionet train --out runs/mine --resume[/]
       continue exactly where the last run (or a kill) stopped
 
+  [green]motionet train --data ~/mocap --init-from weights/motionet_default.pt --lr 2e-4 --epochs 50 --out runs/tuned[/]
+      fine-tune the shipped network on your own mocap instead of training from scratch
+
   [green]torchrun --nproc_per_node 2 -m motionet_cli.app train --data ~/mocap --out runs/ddp[/]
       the same on several processes (DistributedDataParallel; gloo on CPU, nccl on GPU)
 
 Checkpoints: OUT/last.pt (every --checkpoint-every steps, on Ctrl-C and at the end) and
 OUT/best.pt (best validation MPJPE). --export FILE writes small fp16 inference weights.
 """
+
+
+def _parse_dilations(text: str) -> tuple[int, ...]:
+    """'1,1,3' -> (1, 1, 3); a bad list is a usage error."""
+    try:
+        values = tuple(int(part) for part in text.split(","))
+    except ValueError:
+        values = ()
+    if not values or min(values) < 1:
+        raise CliError(f"--dilations must be a comma-separated list of integers >= 1, got {text!r}")
+    return values
 
 
 def _default_dir(name: str) -> list[Path]:
@@ -101,6 +115,9 @@ def register(app: typer.Typer) -> None:
         channels: Annotated[int, typer.Option(help="Network width (128: best accuracy per CPU-minute measured here).")] = 128,
         stages: Annotated[int, typer.Option(help="E_Q stages of parallel k=5,3,1 blocks.")] = 2,
         dilation: Annotated[int, typer.Option(help="E_Q stage i dilates its kernels by DILATION**i (1: the paper's blocks; 3 with 3 stages sees 53 frames).")] = 1,
+        dilations: Annotated[str | None, typer.Option(metavar="LIST", help="Per-stage dilations, e.g. 1,1,3 (overrides --dilation and sets --stages).", show_default=False)] = None,
+        dropout: Annotated[float, typer.Option(help="Dropout after every conv block.")] = 0.1,
+        init_from: Annotated[Path | None, typer.Option("--init-from", metavar="FILE", help="Start from this checkpoint or weights file (fine-tune; with more --stages, grow it) instead of from scratch.", show_default=False)] = None,
         seed: Annotated[int, typer.Option(help="Random seed (fixed seed = reproducible run).")] = 0,
         resume: Annotated[bool, typer.Option("--resume", help="Continue from OUT/last.pt.")] = False,
         checkpoint_every: Annotated[int, typer.Option(help="Save OUT/last.pt every N steps.")] = 50,
@@ -128,10 +145,18 @@ def register(app: typer.Typer) -> None:
         val_dirs = list(val or []) if val is not None else _default_dir("val")
         if epochs < 1 or batch_size < 1 or channels < 8 or dilation < 1:
             raise CliError("--epochs, --batch-size and --dilation must be at least 1, --channels at least 8")
+        if not 0.0 <= dropout < 1.0:
+            raise CliError(f"--dropout must be in [0, 1), got {dropout:g}")
+        stage_dilations = _parse_dilations(dilations) if dilations is not None else None
+        if stage_dilations is not None:
+            stages = len(stage_dilations)
+        if init_from is not None and not init_from.is_file():
+            raise CliError("no such file", init_from)
         cfg = TrainConfig(
             data=tuple(str(p) for p in data_dirs), val=tuple(str(p) for p in val_dirs), out=str(out),
             epochs=epochs, steps_per_epoch=steps_per_epoch, batch_size=batch_size, lr=lr,
-            channels=channels, stages=stages, dilation_growth=dilation, seed=seed, checkpoint_every=checkpoint_every,
+            channels=channels, stages=stages, dilation_growth=dilation, dilations=stage_dilations, dropout=dropout,
+            init_from=str(init_from) if init_from is not None else None, seed=seed, checkpoint_every=checkpoint_every,
             val_every=val_every, fps=fps, max_minutes=max_minutes,
             cache_dir=str(cache if cache is not None else out / "cache"),
         )
