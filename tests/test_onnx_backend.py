@@ -19,11 +19,11 @@ from model.errors import InputError  # noqa: E402
 from model.network import MotioNet, NetworkConfig  # noqa: E402
 
 
-def _random_net(seed: int = 0) -> MotioNet:
+def _random_net(seed: int = 0, dilations: tuple[int, ...] | None = None) -> MotioNet:
     """A small network with non-trivial BatchNorm statistics and feature normalisation, so the
     export's BatchNorm folding and every buffer matter."""
     torch.manual_seed(seed)
-    net = MotioNet(NetworkConfig(channels=16, stages=2))
+    net = MotioNet(NetworkConfig(channels=16, stages=len(dilations) if dilations else 2, dilations=dilations))
     with torch.no_grad():
         for m in net.modules():
             if isinstance(m, nn.BatchNorm1d):
@@ -36,9 +36,9 @@ def _random_net(seed: int = 0) -> MotioNet:
     return net.eval()
 
 
-@pytest.fixture(scope="module")
-def net():
-    return _random_net()
+@pytest.fixture(scope="module", params=[None, (1, 1, 3)], ids=["two-stages", "grown-dilated"])
+def net(request):
+    return _random_net(dilations=request.param)
 
 
 @pytest.fixture(scope="module")
@@ -70,9 +70,9 @@ def test_cache_is_reused_and_keyed_by_the_weights(net, tmp_path):
     stamp = first.files.rotation.stat().st_mtime_ns
     again = OB.load_backend(net, cache_dir=tmp_path, threads=1)
     assert again.files == first.files and again.files.rotation.stat().st_mtime_ns == stamp
-    other = _random_net(seed=1)
+    other = _random_net(seed=1, dilations=net.config.dilations)
     assert OB.network_key(other) != OB.network_key(net)
-    assert OB.network_key(_random_net(seed=0)) == OB.network_key(net)  # same weights, same key
+    assert OB.network_key(_random_net(seed=0, dilations=net.config.dilations)) == OB.network_key(net)  # same weights, same key
     assert OB.load_backend(other, cache_dir=tmp_path, threads=1).files.rotation.parent != first.files.rotation.parent
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([OB.network_key(net), OB.network_key(other)])
 
