@@ -277,6 +277,16 @@ def test_init_from_grows_a_trained_network_without_changing_its_output(tmp_path,
     saved = CK.load_dict(tmp_path / "grown" / "last.pt")
     assert saved["network_config"]["dilations"] == [1, 1, 3] and saved["network_config"]["dropout"] == 0.0
     assert torch.equal(CK.network_from_dict(saved).norm.std, base.norm.std)
+    # an fp16 inference weights file (no discriminator) works as a starting point too
+    CK.export_weights(CK.load_dict(tmp_path / "base" / "last.pt"), tmp_path / "w.pt")
+    from_weights = Trainer(TrainConfig(data=(), out=str(tmp_path / "fw"), epochs=1, init_from=str(tmp_path / "w.pt"), **small),
+                           library=library)
+    from_weights.initialise_from(tmp_path / "w.pt")
+    from_weights.net.eval()
+    shipped_like = CK.network_from_dict(CK.load_dict(tmp_path / "w.pt"))
+    with torch.no_grad():
+        for a, c in zip(shipped_like(b.uv, b.confidence), from_weights.net(b.uv, b.confidence)):
+            assert torch.equal(a, c)
 
 
 def test_init_from_refuses_a_network_that_does_not_fit(tmp_path, library):
