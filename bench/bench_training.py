@@ -1,13 +1,13 @@
 """Training throughput of the default configuration on the shared training split.
 
-    python bench/bench_training.py [--steps 12] [--warmup 2] [--threads 2] [--batch-size 32]
-                                   [--channels 256] [--stages 2] [--cache cache/mocap]
-                                   [--json bench/results/training.json]
+    python bench/bench_training.py [--steps 12] [--warmup 2] [--threads 2] [--batch-size 16]
+                                   [--channels 128] [--stages 2] [--dropout 0.1]
+                                   [--cache cache/mocap] [--json bench/results/training.json]
 
 Builds the training library exactly as `motionet train` does (`model.library.build_library` on
 ../shared/data/mocap/train with the parsed-clip cache), makes a `model.train.Trainer` with the
-default TrainConfig (channels 256, stages 2, batch 32; no validation set), computes the feature
-statistics, then times `Trainer.train_step` one step at a time: sampling with simulated
+TrainConfig defaults unless options say otherwise (channels 128, stages 2, batch 16, dropout
+0.1; no validation set), computes the feature statistics, then times `Trainer.train_step` one step at a time: sampling with simulated
 detector noise, E_S + E_Q forward and backward with every loss, the generator and
 discriminator updates. Frames/s = batch x clip frames of that step / its seconds (medians over
 steps); an epoch = the Trainer's steps_per_epoch (one pass over the library's frames).
@@ -63,9 +63,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=12)
     ap.add_argument("--warmup", type=int, default=2)
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--batch-size", type=int, default=32)
-    ap.add_argument("--channels", type=int, default=256)
-    ap.add_argument("--stages", type=int, default=2)
+    from model.train import TrainConfig
+
+    ap.add_argument("--batch-size", type=int, default=TrainConfig.batch_size)
+    ap.add_argument("--channels", type=int, default=TrainConfig.channels)
+    ap.add_argument("--stages", type=int, default=TrainConfig.stages)
+    ap.add_argument("--dropout", type=float, default=TrainConfig.dropout)
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
 
@@ -73,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(args.threads)
     from model.library import build_library
-    from model.train import Trainer, TrainConfig, compute_feature_stats
+    from model.train import Trainer, compute_feature_stats
 
     if not args.data.is_dir():
         print(f"no training data at {args.data} (pass --data)", file=sys.stderr)
@@ -84,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     library_s = time.perf_counter() - t0
     with tempfile.TemporaryDirectory() as out:
         cfg = TrainConfig(data=(str(args.data),), out=out, batch_size=args.batch_size, channels=args.channels,
-                          stages=args.stages, seed=0)
+                          stages=args.stages, dropout=args.dropout, seed=0)
         trainer = Trainer(cfg, library=library)
         compute_feature_stats(trainer.net, trainer.sampler)
         trainer.net.train()
@@ -106,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
          f"min {min(fps):,.0f}, max {max(fps):,.0f}"],
         ["epoch wall time", f"{epoch_s:.1f} s", f"{trainer.steps_per_epoch} steps/epoch"],
     ]
-    title = (f"Training, {args.channels} ch x {args.stages} stages, batch {args.batch_size}, "
+    title = (f"Training, {args.channels} ch x {args.stages} stages, batch {args.batch_size}, dropout {args.dropout:g}, "
              f"{args.threads} threads, {args.steps} steps")
     table = common.print_table(["what", "value", "detail"], rows, title=title)
     quoted = shipped_training_time()
@@ -120,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     common.write_json(args.json, {
         "bench": "training", "command": common.command_line(), "machine": machine,
         "config": {"channels": args.channels, "stages": args.stages, "batch_size": args.batch_size,
-                   "threads": args.threads},
+                   "threads": args.threads, "dropout": args.dropout},
         "library_s": library_s, "clips": len(library.clips), "library_frames": library.num_frames,
         "steps_per_epoch": trainer.steps_per_epoch, "step_s": seconds, "frames_per_step": frames,
         "median_fps": statistics.median(fps), "epoch_s": epoch_s,
