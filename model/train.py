@@ -297,7 +297,8 @@ class Trainer:
     # ------------------------------------------------------------ steps
     def _lr(self) -> float:
         progress = min(1.0, self.step / max(1, self.total_steps))
-        lo, hi = self.cfg.lr_final, self.cfg.lr
+        # Never above the starting rate: a fine-tune started below lr_final decays from there too.
+        lo, hi = min(self.cfg.lr_final, self.cfg.lr), self.cfg.lr
         return lo + 0.5 * (hi - lo) * (1 + math.cos(math.pi * progress))
 
     def train_step(self) -> StepLosses:

@@ -177,6 +177,40 @@ def test_train_option_errors_are_one_line_before_any_data_loads(tmp_path, capsys
     assert not (tmp_path / "run").exists()
 
 
+def test_train_init_from_fine_tunes_and_grows_from_the_command_line(tmp_path, capsys):
+    import torch
+
+    from model import checkpoint as CK
+    from model.motion import Motion
+    from model.synthetic import walking_clip
+    from motionet_cli.export import write_bvh
+
+    data = tmp_path / "mocap"
+    data.mkdir()
+    for i in range(2):
+        c = walking_clip(90, heading_deg=50.0 * i, name=f"walk{i}")
+        write_bvh(Motion(bones=c.bones.astype(float), rotations=c.rotations.astype(float),
+                         root_positions=c.root_positions.astype(float), contacts=c.contacts.astype(float), fps=30.0),
+                  data / f"walk{i}.bvh")
+    common = ["train", "--data", data, "--val", data, "--channels", "16", "--batch-size", "2", "--epochs", "1",
+              "--steps-per-epoch", "2", "--threads", "1", "--quiet"]
+    code, _, err = run(capsys, *common, "--out", tmp_path / "base", "--stages", "1")
+    assert code == 0, err
+    # A learning rate of 1e-9 leaves every trained parameter where the file had it (Adam moves
+    # each by about lr per step), so this checks that the grown run really started from the file.
+    code, _, err = run(capsys, *common, "--out", tmp_path / "grown", "--dilations", "1,3", "--dropout", "0",
+                       "--lr", "1e-9", "--init-from", tmp_path / "base" / "last.pt")
+    assert code == 0, err
+    base, grown = (CK.load_dict(tmp_path / name / "last.pt") for name in ("base", "grown"))
+    assert grown["network_config"]["dilations"] == [1, 3] and grown["network_config"]["dropout"] == 0.0
+    assert grown["train_config"]["init_from"] == str(tmp_path / "base" / "last.pt")
+    params = {name for name, _ in CK.network_from_dict(base).named_parameters()}
+    for name in params:
+        assert torch.allclose(grown["model"][name], base["model"][name], atol=1e-7), name
+    assert torch.equal(grown["model"]["norm.mean"], base["model"]["norm.mean"])
+    assert "rotation.stages.1.0.0.weight" in grown["model"] and "rotation.stages.1.0.0.weight" not in base["model"]
+
+
 # ------------------------------------------------------------------------------- user errors
 
 

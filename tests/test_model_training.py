@@ -303,3 +303,18 @@ def test_init_from_refuses_a_network_that_does_not_fit(tmp_path, library):
     one = Trainer(TrainConfig(data=(), out=str(tmp_path / "o"), epochs=1, init_from=str(two / "last.pt"), **SMALL), library=library)
     with pytest.raises(InputError, match="do not fit"):
         one.fit()
+
+
+def test_learning_rate_follows_a_cosine_and_never_rises_above_the_start(library):
+    trainer = Trainer(TrainConfig(data=(), out="unused", epochs=2, lr=1e-3, lr_final=5e-5, **SMALL), library=library)
+    total = trainer.total_steps
+    for step, expected in ((0, 1e-3), (total // 2, 5e-5 + 0.5 * (1e-3 - 5e-5)), (total, 5e-5)):
+        trainer.step = step
+        assert trainer._lr() == pytest.approx(expected, rel=1e-6)
+    # a fine-tune asked for a rate below lr_final stays at it instead of climbing to lr_final
+    low = Trainer(TrainConfig(data=(), out="unused", epochs=2, lr=1e-6, lr_final=5e-5, **SMALL), library=library)
+    rates = []
+    for step in range(low.total_steps + 1):
+        low.step = step
+        rates.append(low._lr())
+    assert max(rates) == pytest.approx(1e-6)
