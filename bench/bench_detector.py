@@ -94,9 +94,7 @@ def main(argv: list[str] | None = None) -> int:
         x0, x1 = args.crop_x
         clip = [np.ascontiguousarray(f[:, x0:x1]) for f in clip]
         info = dataclasses.replace(info, width=clip[0].shape[1])
-    if args.shift_x:
-        clip = [np.concatenate([np.zeros_like(f[:, :args.shift_x]), f[:, :f.shape[1] - args.shift_x]], axis=1)
-                for f in clip]
+    clip = common.shift_right(clip, args.shift_x)
     frames = [f for k in range(args.bounce) for f in (clip if k % 2 == 0 else clip[::-1])]
     results, points = {}, {}
     for run in range(args.runs):  # modes alternate within each run

@@ -38,13 +38,16 @@ CHILD = r"""
 import itertools, json, sys, time
 from pathlib import Path
 import numpy as np
-root, video, frames_n, bounce, shift = sys.argv[1], Path(sys.argv[2]), *map(int, sys.argv[3:6])
+root, bench, video = sys.argv[1], sys.argv[2], Path(sys.argv[3])
+frames_n, bounce, shift = map(int, sys.argv[4:7])
 sys.path.insert(0, root)
+sys.path.append(bench)  # this checkout's bench/common.py, behind the checkout under test
+import common
 from detectors.blazepose import TasksPoseSource, follow_person
 from detectors.video import iter_frames, open_video
 info = open_video(video)
 raw = list(itertools.islice(iter_frames(video), frames_n))
-clip = [np.concatenate([np.zeros_like(f[:, :shift]), f[:, :f.shape[1] - shift]], axis=1) for f in raw]
+clip = common.shift_right(raw, shift)
 frames = [f for k in range(bounce) for f in (clip if k % 2 == 0 else clip[::-1])]
 source = TasksPoseSource()
 try:
@@ -77,7 +80,8 @@ def main(argv: list[str] | None = None) -> int:
     for _ in range(args.runs):
         for scene in args.scenes:
             for tag, root in checkouts.items():
-                cmd = [sys.executable, "-c", CHILD, str(root), str(args.video), *map(str, SCENES[scene])]
+                cmd = [sys.executable, "-c", CHILD, str(root), str(Path(__file__).resolve().parent), str(args.video),
+                       *map(str, SCENES[scene])]
                 done = subprocess.run(cmd, capture_output=True, text=True)
                 if done.returncode != 0:
                     raise SystemExit(f"{tag} {scene} failed:\n{done.stderr[-2000:]}")

@@ -68,8 +68,7 @@ def write_long_video(source: Path, target: Path, minutes: float, size: tuple[int
     from detectors.video import iter_frames
 
     frames = list(itertools.islice(iter_frames(source), source_frames))
-    if shift_x:
-        frames = [np.concatenate([np.zeros_like(f[:, :shift_x]), f[:, :f.shape[1] - shift_x]], axis=1) for f in frames]
+    frames = common.shift_right(frames, shift_x)
     if crop_x:
         frames = [f[:, crop_x[0]:crop_x[1]] for f in frames]
         size = (2 * round(360 * frames[0].shape[1] / frames[0].shape[0]), 720)

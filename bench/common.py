@@ -286,3 +286,13 @@ def video_fps(path: Path) -> float:
         return float(capture.get(cv2.CAP_PROP_FPS)) or 30.0
     finally:
         capture.release()
+
+
+def shift_right(frames, pixels: int) -> list:
+    """Frames `(H, W, 3)` moved `pixels` px to the right, black on the left, same size
+    (`--shift-x`: 241 puts the Sports2D man in the middle of the frame, across both tiles)."""
+    import numpy as np
+
+    if pixels <= 0:
+        return list(frames)
+    return [np.concatenate([np.zeros_like(f[:, :pixels]), f[:, :f.shape[1] - pixels]], axis=1) for f in frames]

@@ -62,6 +62,7 @@ class TileSchedule:
         self._boxes = np.zeros((0, 4))  # boxes of the poses kept in the latest frame
         self._previous_tiles: set[int] = set()  # tiles those poses came from
         self._lost: list[tuple[float, int]] = []  # (centre x px, frame) of people lost lately
+        self._points = 0  # keypoints per pose, from the answers
 
     def tracking(self, k: int) -> bool:
         return any(self._kept[k])
@@ -77,8 +78,10 @@ class TileSchedule:
     def record(self, i: int, per_tile: dict[int, np.ndarray]) -> np.ndarray:
         """Frame i's poses `(N_k, K, 3)` px from each tile that ran (`runs`; `(0, K, 3)` where it
         found nobody) -> merged poses."""
-        k_points = next((p.shape[1] for p in per_tile.values()), 0)
-        empty = np.zeros((0, k_points, 3))
+        # Points per pose from the answers (every tile runs on frame 0, so it is known from then
+        # on, also for frames where no tile ran).
+        self._points = next((p.shape[1] for p in per_tile.values()), self._points)
+        empty = np.zeros((0, self._points, 3))
         poses, tiles = tr.merge_tile_poses_by_tile([per_tile.get(k, empty) for k in range(len(self.spans))],
                                                    self.spans, self.width, preferred=self._previous_tiles)
         self._previous_tiles = set(tiles.tolist())

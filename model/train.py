@@ -19,6 +19,7 @@ from torch import nn
 from . import checkpoint as CK
 from . import losses as L
 from . import skeleton as S
+from .errors import InputError
 from .library import MotionLibrary, build_library
 from .network import MotioNet, NetworkConfig, RotationDiscriminator
 from .sampler import Batch, Sampler, SamplerConfig
@@ -253,8 +254,6 @@ class Trainer:
         if not path.exists():
             return False
         obj = CK.load_dict(path, expected=(CK.FORMAT,))
-        from .errors import InputError
-
         try:
             stored = NetworkConfig(**{"features": 1, **obj["network_config"]})  # older files lack newer fields
         except (TypeError, ValueError) as exc:  # a field this version does not know, or a bad value
@@ -270,8 +269,6 @@ class Trainer:
         more E_Q stages than the file. Those new stages start with BatchNorm scales of zero, so
         they add nothing at first and the grown network computes exactly what the file's did
         (a zero-initialised residual branch). A checkpoint's discriminator is taken too."""
-        from .errors import InputError
-
         obj = CK.load_dict(path)
         source = {k: v.float() if v.is_floating_point() else v for k, v in obj["model"].items()}
         own = self.net.state_dict()
