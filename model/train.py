@@ -410,6 +410,6 @@ class Trainer:
             if self.best_val is None or val < self.best_val:
                 self.best_val = val
                 self.save("best.pt")
-        self.history.append({"epoch": epoch, "step": self.step, "seconds": seconds,
+        self.history.append({"epoch": epoch, "step": self.step, "seconds": seconds, "frames": frames,
                              "position": mean.position, "val_mpjpe_mm": val})
         self.reporter.epoch(EpochReport(epoch, self.step, seconds, frames / max(seconds, 1e-9), mean, val, self.best_val))

@@ -169,6 +169,7 @@ def test_detector_counts_must_be_positive(tmp_path, capsys, predictor, option):
     (["--dilations", "1,0"], "--dilations"),
     (["--dropout", "1.5"], "--dropout"),
     (["--init-from", "{tmp}/missing.pt"], "missing.pt"),
+    (["--processes", "0"], "--processes"),
 ])
 def test_train_option_errors_are_one_line_before_any_data_loads(tmp_path, capsys, extra, expected):
     extra = [e.replace("{tmp}", str(tmp_path)) for e in extra]

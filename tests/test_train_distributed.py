@@ -6,6 +6,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -68,3 +69,89 @@ def test_torchrun_time_budget_stops_every_rank_at_the_same_step(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     ckpt = CK.load_dict(out / "last.pt")
     assert 1 <= ckpt["step"] < 2000  # stopped by the budget, not by the epoch count
+
+
+def test_processes_option_relaunches_the_same_options_under_the_launcher(tmp_path, monkeypatch, capsys):
+    """`--processes 2` reruns this very call as the workers of a distributed run, one thread per
+    process: every option the user gave is passed on, --processes itself is not."""
+    from motionet_cli.app import main
+    from motionet_cli.commands import train as train_command
+
+    launched = []
+    monkeypatch.setattr(train_command, "run_relaunched", lambda cmd, n: launched.append((cmd, n)))
+    monkeypatch.delenv("WORLD_SIZE", raising=False)
+    data = tmp_path / "mocap"
+    data.mkdir()
+    code = main(["train", "--data", str(data), "--data", str(tmp_path / "more"), "--out", str(tmp_path / "run"),
+                 "--processes", "2", "--epochs", "3", "--lr", "0.0003", "--dilations", "1,3", "--resume",
+                 "--threads", "2", "--quiet"])
+    assert code == 0, capsys.readouterr().err
+    ((cmd, processes),) = launched
+    assert processes == 2 and cmd[:3] == [sys.executable, "-m", "motionet_cli.app"]
+    args = cmd[3:]
+    assert args[0] == "train" and "--processes" not in args
+    pairs = {(a, b) for a, b in zip(args, args[1:])}
+    assert {("--data", str(data)), ("--data", str(tmp_path / "more")), ("--out", str(tmp_path / "run")),
+            ("--epochs", "3"), ("--lr", "0.0003"), ("--dilations", "1,3")} <= pairs
+    assert "--resume" in args and "--quiet" in args and "--init-from" not in args
+    assert args.count("--threads") == 1 and args[args.index("--threads") + 1] == "1"
+
+
+@pytest.mark.slow
+def test_processes_option_trains_with_two_cpu_processes(tmp_path):
+    data = tmp_path / "mocap"
+    write_tiny_mocap(data)
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "motionet_cli.app", "train", "--processes", "2", "--data", str(data),
+           "--val", str(data), "--out", str(out), "--channels", "8", "--stages", "1", "--batch-size", "2",
+           "--steps-per-epoch", "2", "--epochs", "2", "--quiet"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    ckpt = CK.load_dict(out / "last.pt")
+    assert ckpt["world_size"] == 2 and ckpt["step"] == 4
+    assert ckpt["train_config"]["epochs"] == 2
+
+
+def train_with_processes(tmp_path: Path, data: Path, *options: str, **popen) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", "motionet_cli.app", "train", "--processes", "2", "--data", str(data),
+           "--val", str(data), "--out", str(tmp_path / "run"), "--channels", "8", "--stages", "1",
+           "--batch-size", "2", "--steps-per-epoch", "2", *options]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen)
+
+
+@pytest.mark.slow
+def test_processes_option_bad_mocap_is_one_error_line_not_one_per_process(tmp_path):
+    data = tmp_path / "mocap"
+    data.mkdir()
+    (data / "broken.bvh").write_text("this is not a BVH file\n")
+    proc = train_with_processes(tmp_path, data, "--epochs", "1")
+    _, err = proc.communicate(timeout=240)
+    assert proc.returncode == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("motionet: error: ") and "broken.bvh" in lines[0], err
+    assert not (tmp_path / "run" / "last.pt").exists()
+
+
+@pytest.mark.slow
+def test_processes_option_ctrl_c_saves_a_checkpoint_and_exits_130(tmp_path):
+    """Ctrl-C in a terminal reaches the whole process group: the launcher and both workers."""
+    import signal
+
+    from test_reliability_support import default_sigint
+
+    data = tmp_path / "mocap"
+    write_tiny_mocap(data)
+    proc = train_with_processes(tmp_path, data, "--epochs", "100000", "--checkpoint-every", "1", "--val-every", "1000",
+                                "--quiet", start_new_session=True, preexec_fn=default_sigint)
+    last = tmp_path / "run" / "last.pt"
+    deadline = time.monotonic() + 180
+    while not last.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert last.exists(), proc.communicate(timeout=60)[1]
+    time.sleep(1.0)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert err.count("interrupted; checkpoint saved") == 1, err
+    ckpt = CK.load_dict(last)
+    assert ckpt["world_size"] == 2 and ckpt["step"] >= 1
