@@ -36,16 +36,39 @@ def worker_env(rank: int, world: int, port: int, base: dict[str, str] | None = N
     return env
 
 
+def _die_with_parent() -> None:
+    """preexec_fn: have the kernel send SIGTERM to this worker when the launcher dies, even by
+    SIGKILL, so no orphaned worker keeps training (Linux prctl; elsewhere a no-op)."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def run_workers(command: Sequence[str], processes: int, poll_s: float = 0.2) -> int:
     """Run `command` as ranks 0..processes-1 on this machine and return the exit status: 0 when
     all succeed, else the first failure's (rank 0's if it failed). Ctrl-C is passed on to every
-    worker (so each can save its checkpoint), waited for, and re-raised."""
+    worker (so each can save its checkpoint), waited for, and re-raised; SIGTERM is passed on
+    too (the workers stop at once; their last checkpoint stays) and gives status 143."""
     port = free_port()
     with tempfile.TemporaryDirectory(prefix="motionet-workers-") as tmp:
         logs = [open(os.path.join(tmp, f"rank{r}.log"), "w+", encoding="utf-8") for r in range(1, processes)]
-        procs = [subprocess.Popen(list(command), env=worker_env(0, processes, port))]
+        procs = [subprocess.Popen(list(command), env=worker_env(0, processes, port), preexec_fn=_die_with_parent)]
         procs += [subprocess.Popen(list(command), env=worker_env(r, processes, port), stdout=subprocess.DEVNULL,
-                                   stderr=logs[r - 1]) for r in range(1, processes)]
+                                   stderr=logs[r - 1], preexec_fn=_die_with_parent) for r in range(1, processes)]
+
+        def forward_sigterm(signum, frame):
+            for proc in procs:
+                if proc.poll() is None:
+                    proc.terminate()
+
+        try:
+            previous = signal.signal(signal.SIGTERM, forward_sigterm)
+        except ValueError:  # not the main thread: leave SIGTERM alone
+            previous = None
         try:
             failed = _wait_all(procs, poll_s)
         except KeyboardInterrupt:
@@ -56,6 +79,8 @@ def run_workers(command: Sequence[str], processes: int, poll_s: float = 0.2) -> 
                 proc.wait()
             raise
         finally:
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
             for log in logs:
                 log.close()
         if failed is None:
