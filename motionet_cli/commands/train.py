@@ -27,8 +27,8 @@ EPILOG = """\
       fine-tune the shipped network on your own mocap instead of training from scratch
 
   [green]motionet train --data ~/mocap --out runs/ddp --processes 2[/]
-      two training processes of one thread each (DistributedDataParallel over gloo): on two
-      CPU cores about 1.2x the training frames/s of one process with two threads
+      two training processes of one thread each (DistributedDataParallel over gloo), 16 clips
+      each per step; on two CPU cores about as fast as one process with two threads (1.02x)
 
   [green]torchrun --nproc_per_node 2 -m motionet_cli.app train --data ~/mocap --out runs/ddp[/]
       the same through torchrun yourself (any launcher option; nccl on GPUs)
@@ -161,7 +161,7 @@ def register(app: typer.Typer) -> None:
         max_minutes: Annotated[float | None, typer.Option(help="Stop cleanly after this many minutes.", show_default=False)] = None,
         cache: Annotated[Path | None, typer.Option(metavar="DIR", help="Cache of parsed clips (default: OUT/cache).", show_default=False)] = None,
         export: Annotated[Path | None, typer.Option("--export", metavar="FILE", help="At the end, write fp16 inference weights from the best checkpoint.", show_default=False)] = None,
-        processes: Annotated[int, typer.Option(help="Training processes of one thread each (2 on a 2-core machine: about 1.2x faster than one process with 2 threads).", rich_help_panel="Run")] = 1,
+        processes: Annotated[int, typer.Option(help="Training processes of one thread each, --batch-size clips each per step (DistributedDataParallel).", rich_help_panel="Run")] = 1,
         threads: ThreadsOpt = None,
         quiet: QuietOpt = False,
         debug: DebugOpt = False,
