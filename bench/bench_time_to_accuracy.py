@@ -58,10 +58,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     machine = common.machine_info()
     library = build_library([args.val], cache_dir=args.cache)
+    progress = {path: training_minutes(path) for path in args.checkpoints}  # (step, minutes), each file read once
     runs = []
-    for path in [*sorted(args.checkpoints, key=lambda p: training_minutes(p)[1]), args.reference]:
+    for path in [*sorted(args.checkpoints, key=lambda p: progress[p][1]), args.reference]:
         is_reference = path == args.reference
-        step, minutes = (None, None) if is_reference else training_minutes(path)
+        step, minutes = (None, None) if is_reference else progress[path]
         scores = {}
         t0 = time.perf_counter()
         for refine in (False, True):

@@ -44,6 +44,13 @@ def run_torchrun_train(tmp_path: Path, *options: str) -> tuple[subprocess.Comple
     return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=240), out
 
 
+def train_with_processes(tmp_path: Path, data: Path, *options: str, **popen) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", "motionet_cli.app", "train", "--processes", "2", "--data", str(data),
+           "--val", str(data), "--out", str(tmp_path / "run"), "--channels", "8", "--stages", "1",
+           "--batch-size", "2", "--steps-per-epoch", "2", *options]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen)
+
+
 @pytest.mark.slow
 def test_torchrun_two_cpu_processes(tmp_path):
     proc, out = run_torchrun_train(tmp_path, "--epochs", "2", "--checkpoint-every", "1", "--val-every", "1")
@@ -101,22 +108,12 @@ def test_processes_option_relaunches_the_same_options_under_the_launcher(tmp_pat
 def test_processes_option_trains_with_two_cpu_processes(tmp_path):
     data = tmp_path / "mocap"
     write_tiny_mocap(data)
-    out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "motionet_cli.app", "train", "--processes", "2", "--data", str(data),
-           "--val", str(data), "--out", str(out), "--channels", "8", "--stages", "1", "--batch-size", "2",
-           "--steps-per-epoch", "2", "--epochs", "2", "--quiet"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=240)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    ckpt = CK.load_dict(out / "last.pt")
+    proc = train_with_processes(tmp_path, data, "--epochs", "2", "--quiet")
+    _, err = proc.communicate(timeout=240)
+    assert proc.returncode == 0, err[-3000:]
+    ckpt = CK.load_dict(tmp_path / "run" / "last.pt")
     assert ckpt["world_size"] == 2 and ckpt["step"] == 4
     assert ckpt["train_config"]["epochs"] == 2
-
-
-def train_with_processes(tmp_path: Path, data: Path, *options: str, **popen) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "motionet_cli.app", "train", "--processes", "2", "--data", str(data),
-           "--val", str(data), "--out", str(tmp_path / "run"), "--channels", "8", "--stages", "1",
-           "--batch-size", "2", "--steps-per-epoch", "2", *options]
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen)
 
 
 @pytest.mark.slow

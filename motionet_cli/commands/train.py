@@ -167,16 +167,10 @@ def register(app: typer.Typer) -> None:
         debug: DebugOpt = False,
     ) -> None:
         """Train MotioNet on motion capture projected to 2D from random cameras."""
-        import torch
-
-        from model.train import Trainer, TrainConfig
-
         quiet, debug = effective_flags(quiet, debug)
         check_threads(threads)
         if processes < 1:
             raise CliError(f"--processes must be at least 1, got {processes}")
-        if threads:
-            torch.set_num_threads(threads)
         data_dirs = list(data or []) or _default_dir("train")
         if not data_dirs:
             raise CliError("no training data: pass --data DIR (a folder of .bvh and/or .amc files)")
@@ -192,6 +186,13 @@ def register(app: typer.Typer) -> None:
             raise CliError("no such file", init_from)
         if processes > 1 and "WORLD_SIZE" not in os.environ:  # not yet under a launcher: become one
             return run_relaunched(relaunch_command(ctx, quiet, debug), processes)
+        # torch only now: a launcher that just waits for its workers need not load it.
+        import torch
+
+        from model.train import Trainer, TrainConfig
+
+        if threads:
+            torch.set_num_threads(threads)
         cfg = TrainConfig(
             data=tuple(str(p) for p in data_dirs), val=tuple(str(p) for p in val_dirs), out=str(out),
             epochs=epochs, steps_per_epoch=steps_per_epoch, batch_size=batch_size, lr=lr,
