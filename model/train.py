@@ -44,6 +44,10 @@ class TrainConfig:
     # E_Q stages) instead of from scratch; the optimiser and schedule start fresh.
     init_from: str | None = None
     dropout: float = 0.1
+    # Decay of an exponential moving average of the network's weights (0: off). With it, the
+    # checkpoints' "model" (what inference, validation, --export and --init-from use) is the
+    # average, and the raw weights are kept beside it to resume from.
+    ema: float = 0.0
     features: int = 2  # preprocessing version
     seed: int = 0
     checkpoint_every: int = 50  # steps
@@ -182,6 +186,11 @@ class Trainer:
         self.net = MotioNet(config.network_config())
         self.disc = RotationDiscriminator(config.network_config())
         self.opt_g = torch.optim.Adam(self.net.parameters(), lr=config.lr, betas=(0.9, 0.999))
+        # torch's AveragedModel keeps the average; use_buffers averages BatchNorm's running
+        # statistics with the weights they belong to.
+        self.ema = (torch.optim.swa_utils.AveragedModel(
+            self.net, multi_avg_fn=torch.optim.swa_utils.get_ema_multi_avg_fn(config.ema), use_buffers=True)
+            if config.ema > 0 else None)
         self.opt_d = torch.optim.Adam(self.disc.parameters(), lr=config.disc_lr, betas=(0.5, 0.999))
         mean_frames = sum(SamplerConfig().clip_frames) / 2
         self.steps_per_epoch = config.steps_per_epoch or max(
@@ -205,7 +214,9 @@ class Trainer:
             "version": CK.VERSION,
             "network_config": self.cfg.network_config().to_dict(),
             "train_config": self.cfg.to_dict(),
-            "model": self._module(self.net).state_dict(),
+            "model": self.inference_net().state_dict(),
+            **({"model_train": self._module(self.net).state_dict(), "ema_updates": int(self.ema.n_averaged)}
+               if self.ema is not None else {}),
             "disc": self._module(self.disc).state_dict(),
             "opt_g": self.opt_g.state_dict(),
             "opt_d": self.opt_d.state_dict(),
@@ -220,7 +231,11 @@ class Trainer:
         }
 
     def load(self, obj: dict) -> None:
-        self.net.load_state_dict(obj["model"])
+        self.net.load_state_dict(obj.get("model_train", obj["model"]))
+        if self.ema is not None and "model_train" in obj:
+            self.ema.module.load_state_dict(obj["model"])
+            self.ema.n_averaged.fill_(int(obj["ema_updates"]))
+        # (an average this run does not keep is dropped; one the file lacks starts from here)
         self.disc.load_state_dict(obj["disc"])
         self.opt_g.load_state_dict(obj["opt_g"])
         self.opt_d.load_state_dict(obj["opt_d"])
@@ -242,6 +257,12 @@ class Trainer:
     @staticmethod
     def _module(m: nn.Module) -> nn.Module:
         return m.module if hasattr(m, "module") else m
+
+    def inference_net(self) -> MotioNet:
+        """The weights to evaluate and ship: the moving average once it has started, else the raw ones."""
+        if self.ema is not None and int(self.ema.n_averaged) > 0:
+            return self.ema.module
+        return self._module(self.net)
 
     def save(self, name: str = "last.pt") -> Path:
         path = self.out / name
@@ -330,6 +351,8 @@ class Trainer:
         total.backward()
         nn.utils.clip_grad_norm_(self.net.parameters(), 5.0)
         self.opt_g.step()
+        if self.ema is not None:
+            self.ema.update_parameters(self._module(self.net))
 
         scores = self.disc(torch.cat([batch.quats, quats.detach()]))
         d_loss = L.lsgan_discriminator(scores[:n], scores[n:])
@@ -406,7 +429,7 @@ class Trainer:
         mean = StepLosses(**{f.name: float(np.mean([getattr(l, f.name) for l in losses])) for f in fields(StepLosses)})
         val = None
         if self.val_batch is not None and (epoch % self.cfg.val_every == 0 or self.step >= self.total_steps):
-            val = val_mpjpe_mm(self._module(self.net), self.val_batch)
+            val = val_mpjpe_mm(self.inference_net(), self.val_batch)
             if self.best_val is None or val < self.best_val:
                 self.best_val = val
                 self.save("best.pt")

@@ -168,6 +168,7 @@ def test_detector_counts_must_be_positive(tmp_path, capsys, predictor, option):
     (["--dilations", "1,x"], "--dilations"),
     (["--dilations", "1,0"], "--dilations"),
     (["--dropout", "1.5"], "--dropout"),
+    (["--ema", "1"], "--ema"),
     (["--init-from", "{tmp}/missing.pt"], "missing.pt"),
     (["--processes", "0"], "--processes"),
 ])

@@ -21,6 +21,17 @@ from model.train import Trainer, TrainConfig
 SMALL = dict(channels=32, stages=1, batch_size=4, steps_per_epoch=3, checkpoint_every=2, val_every=1)
 
 
+class CtrlCAtStep3:
+    """A reporter standing in for a user pressing Ctrl-C mid-run: fit() must save, then re-raise."""
+
+    def start(self, *a): pass
+    def epoch(self, *a): pass
+    def message(self, *a): pass
+    def step(self, step, losses, fps):
+        if step == 3:
+            raise KeyboardInterrupt
+
+
 @pytest.fixture(scope="module")
 def library():
     return walking_library(3, 240, seed=1)
@@ -164,14 +175,6 @@ def test_checkpoint_reload_predicts_identically(tmp_path, library):
 def test_resume_continues_exactly(tmp_path, library):
     straight = Trainer(TrainConfig(data=(), out=str(tmp_path / "a"), epochs=2, **SMALL), library=library)
     straight.fit()
-    class CtrlCAtStep3:  # a user pressing Ctrl-C mid-run: fit() must save, then re-raise
-        def start(self, *a): pass
-        def epoch(self, *a): pass
-        def message(self, *a): pass
-        def step(self, step, losses, fps):
-            if step == 3:
-                raise KeyboardInterrupt
-
     first = Trainer(TrainConfig(data=(), out=str(tmp_path / "b"), epochs=2, **SMALL), CtrlCAtStep3(), library=library)
     with pytest.raises(KeyboardInterrupt):
         first.fit()
@@ -181,6 +184,47 @@ def test_resume_continues_exactly(tmp_path, library):
     assert resumed.step == straight.step == 6
     for (k, a), (_, b) in zip(straight.net.state_dict().items(), resumed.net.state_dict().items()):
         assert torch.equal(a, b), k
+
+
+def test_weight_average_follows_the_ema_recurrence_and_is_what_checkpoints_ship(tmp_path, library):
+    # Decay 0.75 by hand: the average starts as the first step's weights, then
+    # avg <- 0.75 avg + 0.25 w after every later step.
+    trainer = Trainer(TrainConfig(data=(), out=str(tmp_path), epochs=1, ema=0.75, **SMALL), library=library)
+    by_hand = None
+    for _ in range(3):
+        trainer.train_step()
+        w = {k: v.detach().clone() for k, v in trainer.net.state_dict().items() if v.is_floating_point()}
+        by_hand = w if by_hand is None else {k: 0.75 * by_hand[k] + 0.25 * w[k] for k in w}
+    path = trainer.save()
+    obj = CK.load_dict(path)
+    assert obj["ema_updates"] == 3
+    moved = 0
+    for k, expected in by_hand.items():
+        torch.testing.assert_close(obj["model"][k], expected, rtol=1e-5, atol=1e-6, msg=k)
+        assert torch.equal(obj["model_train"][k], trainer.net.state_dict()[k]), k
+        moved += not torch.allclose(obj["model"][k], obj["model_train"][k])
+    assert moved > 10  # the average really differs from the raw weights
+    # Inference (and --export) loads the average.
+    loaded = CK.network_from_dict(obj).state_dict()
+    for k, expected in by_hand.items():
+        torch.testing.assert_close(loaded[k], expected, rtol=1e-5, atol=1e-6, msg=k)
+
+
+def test_resume_with_a_weight_average_continues_exactly(tmp_path, library):
+    cfg = dict(data=(), epochs=2, ema=0.9, **SMALL)
+    straight = Trainer(TrainConfig(out=str(tmp_path / "a"), **cfg), library=library)
+    straight.fit()
+    first = Trainer(TrainConfig(out=str(tmp_path / "b"), **cfg), CtrlCAtStep3(), library=library)
+    with pytest.raises(KeyboardInterrupt):
+        first.fit()
+    assert CK.load_dict(tmp_path / "b" / "last.pt")["ema_updates"] == 3
+    resumed = Trainer(TrainConfig(out=str(tmp_path / "b"), **cfg), library=library)
+    resumed.fit(resume=True)
+    a, b = (CK.load_dict(tmp_path / d / "last.pt") for d in ("a", "b"))
+    assert a["ema_updates"] == b["ema_updates"] == 6
+    for key in ("model", "model_train"):
+        for k in a[key]:
+            assert torch.equal(a[key][k], b[key][k]), (key, k)
 
 
 def test_corrupt_and_foreign_checkpoints_are_clear_errors(tmp_path):

@@ -152,6 +152,7 @@ def register(app: typer.Typer) -> None:
         dilation: Annotated[int, typer.Option(help="E_Q stage i dilates its kernels by DILATION**i (1: the paper's blocks; 3 with 3 stages sees 53 frames).")] = 1,
         dilations: Annotated[str | None, typer.Option(metavar="LIST", help="Per-stage dilations, e.g. 1,1,3 (overrides --dilation and sets --stages).", show_default=False)] = None,
         dropout: Annotated[float, typer.Option(help="Dropout after every conv block.")] = 0.1,
+        ema: Annotated[float, typer.Option(metavar="DECAY", help="Keep a moving average of the weights with this decay per step, e.g. 0.999, and save, validate and export it (0: off).")] = 0.0,
         init_from: Annotated[Path | None, typer.Option("--init-from", metavar="FILE", help="Start from this checkpoint or weights file (fine-tune; with more --stages, grow it) instead of from scratch.", show_default=False)] = None,
         seed: Annotated[int, typer.Option(help="Random seed (fixed seed = reproducible run).")] = 0,
         resume: Annotated[bool, typer.Option("--resume", help="Continue from OUT/last.pt.")] = False,
@@ -179,6 +180,8 @@ def register(app: typer.Typer) -> None:
             raise CliError("--epochs, --batch-size and --dilation must be at least 1, --channels at least 8")
         if not 0.0 <= dropout < 1.0:
             raise CliError(f"--dropout must be in [0, 1), got {dropout:g}")
+        if not 0.0 <= ema < 1.0:
+            raise CliError(f"--ema must be in [0, 1), got {ema:g}")
         stage_dilations = _parse_dilations(dilations) if dilations is not None else None
         if stage_dilations is not None:
             stages = len(stage_dilations)
@@ -196,7 +199,7 @@ def register(app: typer.Typer) -> None:
         cfg = TrainConfig(
             data=tuple(str(p) for p in data_dirs), val=tuple(str(p) for p in val_dirs), out=str(out),
             epochs=epochs, steps_per_epoch=steps_per_epoch, batch_size=batch_size, lr=lr,
-            channels=channels, stages=stages, dilation_growth=dilation, dilations=stage_dilations, dropout=dropout,
+            channels=channels, stages=stages, dilation_growth=dilation, dilations=stage_dilations, dropout=dropout, ema=ema,
             init_from=str(init_from) if init_from is not None else None, seed=seed, checkpoint_every=checkpoint_every,
             val_every=val_every, fps=fps, max_minutes=max_minutes,
             cache_dir=str(cache if cache is not None else out / "cache"),
