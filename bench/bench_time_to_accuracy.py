@@ -2,6 +2,7 @@
 
     python bench/bench_time_to_accuracy.py CHECKPOINT... [--reference weights/motionet_default.pt]
                                            [--val ../shared/data/mocap/val] [--cache cache/mocap]
+                                           [--subjects 02,bk --max-clips 30]
                                            [--threads 2] [--json bench/results/time_to_accuracy.json]
 
 Each CHECKPOINT is a `motionet train` checkpoint (copies of `last.pt` taken while a run went on,
@@ -10,6 +11,11 @@ history (start-up, feature statistics and the fast validations are not counted).
 the reference, is scored with `model.evaluate.evaluate` exactly as `motionet evaluate` does
 (fixed seeded cameras, clean 2D and simulated detector noise), network alone and with the 2D fit.
 The table says which checkpoint first reaches the reference's MPJPE with the fit on clean 2D.
+
+To choose between training recipes without looking at the validation subjects, point --val at
+the training data and keep a few of its subjects (--subjects, --max-clips): the scores are then
+on motion the networks were trained on, which is fine for ranking them and says nothing about
+how well they generalise.
 """
 
 from __future__ import annotations
@@ -38,6 +44,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reference", type=Path, default=common.default_weights())
     ap.add_argument("--val", type=Path, default=common.REPO.parent / "shared" / "data" / "mocap" / "val")
     ap.add_argument("--cache", type=Path, default=common.REPO / "cache" / "mocap")
+    ap.add_argument("--subjects", default=None, help="comma-separated subjects to keep (default: all)")
+    ap.add_argument("--max-clips", type=int, default=None, help="keep the first N clips (after --subjects)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
@@ -47,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     from model.evaluate import evaluate
     from model.inference import load_predictor
-    from model.library import build_library
+    from model.library import MotionLibrary, build_library
 
     if not args.val.is_dir():
         print(f"no validation data at {args.val} (pass --val)", file=sys.stderr)
@@ -58,6 +66,14 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     machine = common.machine_info()
     library = build_library([args.val], cache_dir=args.cache)
+    if args.subjects:
+        keep = set(args.subjects.split(","))
+        library = MotionLibrary(tuple(c for c in library.clips if c.subject in keep))
+    if args.max_clips:
+        library = MotionLibrary(library.clips[:args.max_clips])
+    if not library.clips:
+        print(f"no clips left in {args.val} after --subjects/--max-clips", file=sys.stderr)
+        return 2
     progress = {path: training_minutes(path) for path in args.checkpoints}  # (step, minutes), each file read once
     runs = []
     for path in [*sorted(args.checkpoints, key=lambda p: progress[p][1]), args.reference]:
@@ -81,8 +97,8 @@ def main(argv: list[str] | None = None) -> int:
                      f"{r['network']['clean']['mpjpe_mm']:.1f} / {r['network']['noisy']['mpjpe_mm']:.1f}",
                      f"{r['fit']['clean']['mpjpe_mm']:.1f} / {r['fit']['noisy']['mpjpe_mm']:.1f}",
                      f"{r['fit']['clean']['pmpjpe_mm']:.1f}", f"{r['fit']['clean']['contact_accuracy']:.3f}"])
-    title = (f"Validation MPJPE (mm, clean / noisy) against training time, {len(library.clips)} clips, "
-             f"{library.num_frames:,} frames")
+    title = (f"MPJPE (mm, clean / noisy) on {args.val} against training time, {len(library.clips)} clips, "
+             f"{library.num_frames:,} frames" + (f", subjects {args.subjects}" if args.subjects else ""))
     table = common.print_table(["file", "training", "network alone", "with the 2D fit", "P-MPJPE (fit, clean)",
                                 "contact (fit, clean)"], rows, title=title)
     verdict = (f"first reaches the reference's {target:.1f} mm (fit, clean) at {reached['minutes']:.1f} min: {reached['file']}"
@@ -90,6 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     print(verdict + "\n")
     common.write_json(args.json, {
         "bench": "time_to_accuracy", "command": common.command_line(), "machine": machine,
+        "data": str(args.val), "subjects": args.subjects, "max_clips": args.max_clips,
         "clips": len(library.clips), "frames": library.num_frames, "runs": runs,
         "target_mpjpe_mm": target, "reached": reached["file"] if reached else None,
         "reached_minutes": reached["minutes"] if reached else None, "tables": [table], "verdict": verdict,
