@@ -7,6 +7,7 @@ for Ctrl-C); `--debug` adds the traceback.
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -16,7 +17,7 @@ import typer
 
 from . import __version__
 from .commands import STATE, register
-from .errors import EXIT_FAILURE, report_exception
+from .errors import EXIT_FAILURE, EXIT_INTERRUPTED, report_exception
 from .pipeline import VIDEO_SUFFIXES
 
 EPILOG = """\
@@ -122,11 +123,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     STATE.quiet = STATE.debug = False
     try:
         app(args=args, prog_name="motionet")
+        code = 0
     except SystemExit as exc:
-        return _exit_code(exc.code)
+        code = _exit_code(exc.code)
     except (Exception, KeyboardInterrupt) as exc:  # outside a guarded command (e.g. import, group)
-        return report_exception(exc, debug)
-    return 0
+        code = report_exception(exc, debug)
+    if code == EXIT_INTERRUPTED and argv is None:
+        # The real process after Ctrl-C (outputs already cleaned up, checkpoints saved): leave
+        # without the interpreter's teardown. That teardown destroys the BlazePose graphs while
+        # their tracker threads may still be inside them, and the C++ runtime then aborts
+        # ("terminate called without an active exception", signal 6) instead of exiting 130.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
 
 
 if __name__ == "__main__":
