@@ -39,10 +39,16 @@ class LossWeights:
         return asdict(self)
 
 
-def position_loss(bones: torch.Tensor, quats: torch.Tensor, target: torch.Tensor, end_effector: float) -> torch.Tensor:
-    """Mean per-joint distance of FK(bones, quats) to root-relative targets `(B, T, 17, 3)`,
+def root_relative_positions(bones: torch.Tensor, quats: torch.Tensor) -> torch.Tensor:
+    """FK of bones `(B, 10)` and rotated-joint quaternions `(B, T, 12, 4)`: `(B, T, 17, 3)`
+    skeleton units, root at the origin. Computed once per step and shared by the position
+    and foot-velocity losses (FK is a large share of a CPU step's small ops)."""
+    return K.forward_kinematics(bones, K.expand_rotations(quats))
+
+
+def position_loss(pred: torch.Tensor, target: torch.Tensor, end_effector: float) -> torch.Tensor:
+    """Mean per-joint distance of root-relative positions `(B, T, 17, 3)` to the targets,
     with end effectors counted `1 + end_effector` times."""
-    pred = K.forward_kinematics(bones, K.expand_rotations(quats))
     dist = (pred - target).norm(dim=-1)
     weights = torch.ones(S.NUM_JOINTS, device=dist.device)
     weights[_END_EFFECTORS] += end_effector
@@ -71,9 +77,10 @@ def predicted_root(batch: Batch, depth: torch.Tensor) -> torch.Tensor:
     return torch.cat([uv_root * depth[..., None], -depth[..., None]], dim=-1)
 
 
-def foot_velocity_loss(batch: Batch, bones: torch.Tensor, quats: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
-    """Speed of the predicted ankles (camera frame, per frame) where the mocap foot is in contact."""
-    feet = K.forward_kinematics(bones, K.expand_rotations(quats))[:, :, _FEET] + predicted_root(batch, depth)[:, :, None]
+def foot_velocity_loss(batch: Batch, pred: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
+    """Speed of the predicted ankles (camera frame, per frame) where the mocap foot is in
+    contact, from root-relative positions `(B, T, 17, 3)` and the predicted root depth."""
+    feet = pred[:, :, _FEET] + predicted_root(batch, depth)[:, :, None]
     speed = (feet[:, 1:] - feet[:, :-1]).norm(dim=-1)  # (B, T-1, 2)
     mask = batch.contacts[:, 1:] * batch.contacts[:, :-1]
     return (speed * mask).sum() / mask.sum().clamp_min(1.0)
@@ -93,6 +100,5 @@ def lsgan_discriminator(real_scores: torch.Tensor, fake_scores: torch.Tensor) ->
 
 def mpjpe_units(bones: torch.Tensor, quats: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Per-sample mean joint error `(B,)` of root-relative FK positions, skeleton units."""
-    pred = K.forward_kinematics(bones, K.expand_rotations(quats))
-    return (pred - target).norm(dim=-1).mean(dim=(1, 2))
+    return (root_relative_positions(bones, quats) - target).norm(dim=-1).mean(dim=(1, 2))
 

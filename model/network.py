@@ -70,6 +70,14 @@ def conv_block(c_in: int, c_out: int, kernel: int, dropout: float, dilation: int
     )
 
 
+def in_fp32(layer: nn.Module, x: torch.Tensor) -> torch.Tensor:
+    """`layer(x)` in fp32 even under autocast (bf16 training, `model.train`): the heads'
+    outputs (quaternions, log depth, bone lengths) would keep only 8 bits of mantissa in bf16,
+    about 0.4 % of a unit quaternion's components. A no-op outside autocast."""
+    with torch.autocast(x.device.type, enabled=False):
+        return layer(x.float())
+
+
 class FeatureNorm(nn.Module):
     """Per-feature standardisation with statistics stored as buffers (so they live in the
     checkpoint); missing-joint features are set to 0 afterwards."""
@@ -102,7 +110,7 @@ class SkeletonEncoder(nn.Module):
 
     def bones_from_pooled(self, h: torch.Tensor) -> torch.Tensor:
         """Bone vector `(B, 10)` from time-pooled features `(B, C)` (lets inference pool over windows)."""
-        raw = nn.functional.softplus(self.head(h)) + 1e-3
+        raw = nn.functional.softplus(in_fp32(self.head, h)) + 1e-3
         mean_bone = (raw * self.bone_counts).sum(-1, keepdim=True) / self.bone_counts.sum()
         return raw / mean_bone
 
@@ -133,7 +141,7 @@ class RotationEncoder(nn.Module):
             h = h + sum(branch(h) for branch in branches)
         # (B, T, C), made contiguous: the quaternion norm over the last axis of the transposed
         # view is ~20x slower on CPU (1.5 ms against 0.08 for a 300-frame batch of two clips).
-        out = self.head(h).transpose(1, 2).contiguous()
+        out = in_fp32(self.head, h).transpose(1, 2).contiguous()
         B = out.shape[0]
         quats = Q.qnormalize(out[..., : S.NUM_ROTATED * 4].reshape(B, T, S.NUM_ROTATED, 4))
         depth = DEPTH_PRIOR * torch.exp(out[..., S.NUM_ROTATED * 4].clamp(-5.0, 5.0))

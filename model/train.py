@@ -12,6 +12,8 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Protocol
 
+import contextlib
+
 import numpy as np
 import torch
 from torch import nn
@@ -48,6 +50,11 @@ class TrainConfig:
     # checkpoints' "model" (what inference, validation, --export and --init-from use) is the
     # average, and the raw weights are kept beside it to resume from.
     ema: float = 0.0
+    # "bf16": run the network's and the discriminator's forward passes under CPU autocast to
+    # bfloat16 (convolutions in bf16 with fp32 accumulation; weights, optimiser state, forward
+    # kinematics and losses stay fp32). About twice as fast per step on CPUs with AMX or
+    # AVX512-BF16 (bench/RESULTS.md); slower where bf16 is emulated.
+    precision: str = "fp32"
     features: int = 2  # preprocessing version
     seed: int = 0
     checkpoint_every: int = 50  # steps
@@ -135,6 +142,14 @@ def _distributed() -> tuple[int, int]:
     return rank, world
 
 
+def _native_bf16() -> bool:
+    """Whether oneDNN runs bf16 natively here (AVX512-BF16 or AMX) rather than emulating it."""
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):  # a build without oneDNN
+        return False
+
+
 def compute_feature_stats(net: MotioNet, sampler: Sampler, batches: int = 24, batch_size: int = 32) -> None:
     """Standardisation statistics of the input features over simulated detector output."""
     from .preprocess import feature_missing_mask, make_features
@@ -168,6 +183,8 @@ def val_mpjpe_mm(net: nn.Module, batch: Batch) -> float:
 class Trainer:
     def __init__(self, config: TrainConfig, reporter: Reporter | None = None,
                  library: MotionLibrary | None = None, val_library: MotionLibrary | None = None):
+        if config.precision not in ("fp32", "bf16"):
+            raise ValueError(f"precision must be fp32 or bf16, got {config.precision!r}")
         self.cfg = config
         self.out = Path(config.out)
         self.reporter = reporter or SilentReporter()
@@ -319,6 +336,19 @@ class Trainer:
         lo, hi = min(self.cfg.lr_final, self.cfg.lr), self.cfg.lr
         return lo + 0.5 * (hi - lo) * (1 + math.cos(math.pi * progress))
 
+    def _autocast(self) -> contextlib.AbstractContextManager:
+        if self.cfg.precision == "bf16":
+            return torch.autocast("cpu", dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
+    def _scores_for_generator(self, quats: torch.Tensor) -> torch.Tensor:
+        """D's scores of the generated rotations, differentiable in `quats` only: D's step
+        computes its own gradients, so taking them here too (and all-reducing them under
+        DistributedDataParallel) would be thrown away. Saves about a third of D's backward."""
+        disc = self._module(self.disc)
+        frozen = {name: p.detach() for name, p in disc.named_parameters()}
+        return torch.func.functional_call(disc, frozen, (quats,))
+
     def train_step(self) -> StepLosses:
         w = self.cfg.weights
         batch = self.sampler.sample(self.cfg.batch_size)
@@ -330,17 +360,22 @@ class Trainer:
         # One forward pass over motion and T-pose samples together: DistributedDataParallel
         # expects exactly one forward per backward.
         n = self.cfg.batch_size
-        bones, quats, depth, logits = self.net(torch.cat([batch.uv, tpose.uv]), torch.cat([batch.confidence, tpose.confidence]))
-        tq = quats[n:]
+        with self._autocast():
+            bones, quats, depth, logits = self.net(torch.cat([batch.uv, tpose.uv]), torch.cat([batch.confidence, tpose.confidence]))
+        tq = quats[n:].float()
         bones, quats, depth, logits = bones[:n], quats[:n], depth[:n], logits[:n]
-        fake_scores = self.disc(quats)
+        bones, quats, depth, logits = bones.float(), quats.float(), depth.float(), logits.float()
+        with self._autocast():
+            fake_scores = self._scores_for_generator(quats).float()
+        # Positions from the true skeleton: the pose terms judge rotations, E_S has its own term.
+        positions = L.root_relative_positions(batch.bones, quats)
         terms = {
-            "position": L.position_loss(batch.bones, quats, batch.positions, w.end_effector),
+            "position": L.position_loss(positions, batch.positions, w.end_effector),
             "skeleton": (bones - batch.bones).abs().mean(),
             "adversarial": L.lsgan_generator(fake_scores),
             "tpose": L.tpose_loss(tq),
             "root": L.depth_loss(depth, batch.depth),
-            "foot_velocity": L.foot_velocity_loss(batch, batch.bones, quats, depth),
+            "foot_velocity": L.foot_velocity_loss(batch, positions, depth),
             "contact": L.contact_loss(logits, batch.contacts),
             "rotation": L.rotation_loss(quats, batch.quats),
         }
@@ -354,7 +389,8 @@ class Trainer:
         if self.ema is not None:
             self.ema.update_parameters(self._module(self.net))
 
-        scores = self.disc(torch.cat([batch.quats, quats.detach()]))
+        with self._autocast():
+            scores = self.disc(torch.cat([batch.quats, quats.detach()])).float()
         d_loss = L.lsgan_discriminator(scores[:n], scores[n:])
         self.opt_d.zero_grad(set_to_none=True)
         d_loss.backward()
@@ -377,6 +413,8 @@ class Trainer:
         info = (f"{len(self.library.clips)} clips, {self.library.num_frames} frames, "
                 f"{len(self.library.skeleton_bank())} real skeletons; {self.steps_per_epoch} steps/epoch"
                 + (f"; resumed at step {self.step}" if resumed else ""))
+        if self.cfg.precision == "bf16" and not _native_bf16():
+            self.reporter.message("warning: this CPU has no native bf16 arithmetic; --precision bf16 will be slower than fp32")
         self.reporter.start(self.total_steps, self.step, info)
         start = time.perf_counter()
         interrupted = False
