@@ -61,6 +61,10 @@ class TrainConfig:
     val_every: int = 5  # epochs
     fps: float | None = None  # for AMC without a manifest
     max_minutes: float | None = None  # stop cleanly (with a checkpoint) after this wall time
+    # Anneal the cosine over this much training wall time (summed over resumes) instead of over
+    # the epochs, and stop at the first epoch end after it: one command that ends its schedule
+    # on time on any machine. `epochs` is then an upper bound.
+    minutes: float | None = None
     cache_dir: str | None = None
     weights: L.LossWeights = field(default_factory=L.LossWeights)
 
@@ -214,6 +218,10 @@ class Trainer:
             1, math.ceil(self.library.num_frames / (config.batch_size * mean_frames * self.world)))
         self.total_steps = self.steps_per_epoch * config.epochs
         self.step = 0
+        self.clock = time.perf_counter  # replaceable, for tests of the time-driven schedule
+        self.elapsed_before = 0.0  # training wall time of the segments before a resume, seconds
+        self.elapsed = 0.0  # training wall time so far, updated after every step of a timed run
+        self._segment_start: float | None = None
         self.best_val: float | None = None
         self.history: list[dict] = []
         self.val_batch = self._make_val_batch() if self.val_library is not None else None
@@ -238,6 +246,7 @@ class Trainer:
             "opt_g": self.opt_g.state_dict(),
             "opt_d": self.opt_d.state_dict(),
             "step": self.step,
+            "elapsed_seconds": self._elapsed_now(),
             "world_size": self.world,
             "best_val_mpjpe_mm": self.best_val,
             "history": self.history,
@@ -259,6 +268,8 @@ class Trainer:
         self.step = int(obj["step"])
         self.best_val = obj.get("best_val_mpjpe_mm")
         self.history = list(obj.get("history", []))
+        # (files from before the time-driven schedule: the epochs' own wall times)
+        self.elapsed_before = self.elapsed = float(obj.get("elapsed_seconds", sum(h["seconds"] for h in self.history)))
         self.sampler.load_state_dict(obj["sampler"])
         torch.set_rng_state(obj["torch_rng"])
         random.setstate((3, tuple(obj["python_rng"]), obj["python_rng_pos"]))
@@ -331,7 +342,10 @@ class Trainer:
 
     # ------------------------------------------------------------ steps
     def _lr(self) -> float:
-        progress = min(1.0, self.step / max(1, self.total_steps))
+        progress = self.step / max(1, self.total_steps)
+        if self.cfg.minutes is not None:
+            progress = max(progress, self.elapsed / (60.0 * self.cfg.minutes))
+        progress = min(1.0, progress)
         # Never above the starting rate: a fine-tune started below lr_final decays from there too.
         lo, hi = min(self.cfg.lr_final, self.cfg.lr), self.cfg.lr
         return lo + 0.5 * (hi - lo) * (1 + math.cos(math.pi * progress))
@@ -415,8 +429,13 @@ class Trainer:
                 + (f"; resumed at step {self.step}" if resumed else ""))
         if self.cfg.precision == "bf16" and not _native_bf16():
             self.reporter.message("warning: this CPU has no native bf16 arithmetic; --precision bf16 will be slower than fp32")
+        if self.cfg.minutes is not None:
+            self.reporter.message(f"learning rate anneals over {self.cfg.minutes:g} min of training "
+                                  f"({self.elapsed / 60:.1f} done) or {self.cfg.epochs} epochs, whichever ends first")
         self.reporter.start(self.total_steps, self.step, info)
         start = time.perf_counter()
+        self._segment_start = self.clock()
+        timed = self.cfg.minutes is not None or self.cfg.max_minutes is not None
         interrupted = False
         epoch_losses: list[StepLosses] = []
         epoch_start, epoch_frames = time.perf_counter(), 0
@@ -429,12 +448,19 @@ class Trainer:
                 epoch_frames += frames
                 epoch_losses.append(losses)
                 self.reporter.step(self.step, losses, frames / max(dt, 1e-9))
+                if timed:
+                    self.elapsed = self._shared_elapsed()
                 if self.step % self.cfg.checkpoint_every == 0:
                     self.save()
                 if self.step % self.steps_per_epoch == 0:
-                    self._end_epoch(epoch_losses, time.perf_counter() - epoch_start, epoch_frames)
+                    schedule_done = self.step >= self.total_steps or self._minutes_spent()
+                    self._end_epoch(epoch_losses, time.perf_counter() - epoch_start, epoch_frames, schedule_done)
                     epoch_losses, epoch_start, epoch_frames = [], time.perf_counter(), 0
-                if self.cfg.max_minutes is not None and self._out_of_time(start):
+                    if schedule_done:
+                        if self.step < self.total_steps:
+                            self.reporter.message(f"{self.cfg.minutes:g} min of training reached: the schedule has ended")
+                        break
+                if self.cfg.max_minutes is not None and self.elapsed - self.elapsed_before > 60 * self.cfg.max_minutes:
                     self.reporter.message(f"time budget of {self.cfg.max_minutes:g} min reached")
                     break
         except KeyboardInterrupt:
@@ -448,25 +474,35 @@ class Trainer:
         return TrainResult(self.step, self.step // self.steps_per_epoch, time.perf_counter() - start,
                            self.best_val, self.out / "last.pt", best if best.exists() else None, False)
 
-    def _out_of_time(self, start: float) -> bool:
-        """Whether the --max-minutes budget is spent. Under torchrun rank 0's clock decides for
-        everyone: ranks stopping one step apart would leave the others waiting in an all-reduce."""
-        over = time.perf_counter() - start > 60 * float(self.cfg.max_minutes)
+    def _elapsed_now(self) -> float:
+        """Training wall time in seconds: earlier segments plus this one (this process's clock)."""
+        if self._segment_start is None:
+            return self.elapsed_before
+        return self.elapsed_before + self.clock() - self._segment_start
+
+    def _shared_elapsed(self) -> float:
+        """`_elapsed_now` by rank 0's clock on every rank under torchrun: ranks that disagreed
+        would use different learning rates, or stop a step apart and leave the others waiting
+        in an all-reduce."""
+        seconds = self._elapsed_now()
         if self.world == 1:
-            return over
+            return seconds
         device = "cuda" if torch.distributed.get_backend() == "nccl" else "cpu"  # nccl moves GPU tensors only
-        flag = torch.tensor([1.0 if over else 0.0], device=device)
-        torch.distributed.broadcast(flag, src=0)
-        return bool(flag.item() > 0)
+        shared = torch.tensor([seconds], dtype=torch.float64, device=device)
+        torch.distributed.broadcast(shared, src=0)
+        return float(shared.item())
+
+    def _minutes_spent(self) -> bool:
+        return self.cfg.minutes is not None and self.elapsed >= 60.0 * self.cfg.minutes
 
     def sampler_last_frames(self) -> int:
         return int(self.sampler.last_frames)
 
-    def _end_epoch(self, losses: list[StepLosses], seconds: float, frames: int) -> None:
+    def _end_epoch(self, losses: list[StepLosses], seconds: float, frames: int, final: bool) -> None:
         epoch = self.step // self.steps_per_epoch
         mean = StepLosses(**{f.name: float(np.mean([getattr(l, f.name) for l in losses])) for f in fields(StepLosses)})
         val = None
-        if self.val_batch is not None and (epoch % self.cfg.val_every == 0 or self.step >= self.total_steps):
+        if self.val_batch is not None and (epoch % self.cfg.val_every == 0 or final):
             val = val_mpjpe_mm(self.inference_net(), self.val_batch)
             if self.best_val is None or val < self.best_val:
                 self.best_val = val

@@ -139,9 +139,10 @@ def test_tpose_samples_have_identity_local_rotations(library):
     assert torch.allclose(b.quats[:, :, 1:], Q.qidentity((3, 8, 11)))
 
 
-def test_training_reduces_loss_on_a_tiny_library(tmp_path, library):
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+def test_training_reduces_loss_on_a_tiny_library(tmp_path, library, precision):
     torch.manual_seed(0)
-    cfg = TrainConfig(data=(), out=str(tmp_path), epochs=30, lr=3e-3, **{**SMALL, "channels": 64})
+    cfg = TrainConfig(data=(), out=str(tmp_path), epochs=30, lr=3e-3, precision=precision, **{**SMALL, "channels": 64})
     trainer = Trainer(cfg, library=library)
     from model.train import compute_feature_stats, val_mpjpe_mm
     compute_feature_stats(trainer.net, trainer.sampler, batches=2, batch_size=4)
@@ -152,6 +153,71 @@ def test_training_reduces_loss_on_a_tiny_library(tmp_path, library):
     assert after < 0.75 * before, (before, after)
     assert np.mean([l.position for l in losses[-10:]]) < np.mean([l.position for l in losses[:10]])
     assert np.mean([l.contact for l in losses[-10:]]) < np.mean([l.contact for l in losses[:10]])
+
+
+def test_bf16_autocast_reaches_the_body_but_not_the_heads(library):
+    net = MotioNet(NetworkConfig(channels=32, stages=1, dropout=0.0)).eval()
+    seen = {}
+    layers = {"E_Q stage": net.rotation.stages[0][0][0], "E_Q head": net.rotation.head, "E_S head": net.skeleton.head}
+    for name, layer in layers.items():
+        layer.register_forward_hook(lambda mod, inp, out, name=name: seen.__setitem__(name, out.dtype))
+    b = Sampler(library, seed=3).sample(2, frames=40)
+    with torch.no_grad():
+        reference = net(b.uv, b.confidence)
+        assert set(seen.values()) == {torch.float32}
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            mixed = net(b.uv, b.confidence)
+    assert seen == {"E_Q stage": torch.bfloat16, "E_Q head": torch.float32, "E_S head": torch.float32}
+    for name, a, m in zip(("bones", "quats", "depth", "logits"), reference, mixed):
+        assert m.dtype == torch.float32, name
+        # bf16 keeps 8 bits of mantissa: agreement to about 1 %, not bit for bit
+        torch.testing.assert_close(m, a, rtol=0.03, atol=0.03, msg=name)
+        assert not torch.equal(m, a), name
+
+
+def test_bf16_training_keeps_fp32_weights_in_its_checkpoints(tmp_path, library):
+    trainer = Trainer(TrainConfig(data=(), out=str(tmp_path), epochs=1, precision="bf16", **SMALL), library=library)
+    trainer.fit()
+    obj = CK.load_dict(tmp_path / "last.pt")
+    assert obj["train_config"]["precision"] == "bf16"
+    floats = [v for part in ("model", "disc") for v in obj[part].values() if v.is_floating_point()]
+    assert floats and all(v.dtype == torch.float32 for v in floats)
+    with pytest.raises(ValueError, match="precision"):
+        Trainer(TrainConfig(data=(), out=str(tmp_path), precision="fp16", **SMALL), library=library)
+
+
+def test_generator_scores_pass_the_same_gradient_to_rotations_and_none_to_d(tmp_path, library):
+    trainer = Trainer(TrainConfig(data=(), out=str(tmp_path), **SMALL), library=library)
+    quats = Q.qnormalize(torch.randn(3, 20, 12, 4)).requires_grad_()
+    (expected,) = torch.autograd.grad(trainer.disc(quats).square().sum(), quats)
+    trainer._scores_for_generator(quats).square().sum().backward()
+    torch.testing.assert_close(quats.grad, expected)
+    assert all(p.grad is None for p in trainer.disc.parameters())
+
+
+def test_foot_velocity_loss_by_hand():
+    from model import losses as L
+    from model.sampler import Batch
+
+    T = 4
+    positions = torch.zeros(1, T, S.NUM_JOINTS, 3)
+    right, left = S.FEET
+    positions[0, :, right, 0] = 0.1 * torch.arange(T)  # slides 0.1 per frame while in contact
+    positions[0, :, left, 1] = 1.0 * torch.arange(T)  # swings 1.0 per frame in the air
+    contacts = torch.zeros(1, T, 2)
+    contacts[0, :, 0] = 1.0
+    contacts[0, 3, 0] = 0.0  # lifts off for the last frame: pairs (0,1) and (1,2) count
+    root = torch.tensor([0.5, 0.2, -10.0]).expand(1, T, 3)
+    batch = Batch(uv=torch.zeros(1, T, 17, 2), confidence=torch.ones(1, T, 17), bones=torch.ones(1, 10),
+                  quats=torch.zeros(1, T, 12, 4), positions=positions, root=root, depth=torch.full((1, T), 10.0),
+                  contacts=contacts, metres_per_unit=torch.ones(1))
+    # the true depth: the predicted root is still, so the ankle's speed is its own
+    assert float(L.foot_velocity_loss(batch, positions, batch.depth)) == pytest.approx(0.1, rel=1e-6)
+    # a root depth growing 1.0 per frame moves the planted foot by the root's motion too:
+    # root(d) = (u*d, v*d, -d) with (u, v) = (0.05, 0.02), so each frame adds (0.05, 0.02, -1)
+    depth = 10.0 + torch.arange(T, dtype=torch.float32)[None]
+    step = float(np.linalg.norm([0.1 + 0.05, 0.02, -1.0]))
+    assert float(L.foot_velocity_loss(batch, positions, depth)) == pytest.approx(step, rel=1e-5)
 
 
 def test_checkpoint_reload_predicts_identically(tmp_path, library):
@@ -362,3 +428,61 @@ def test_learning_rate_follows_a_cosine_and_never_rises_above_the_start(library)
         low.step = step
         rates.append(low._lr())
     assert max(rates) == pytest.approx(1e-6)
+
+
+class OneSecondPerStep:
+    """A fake training clock that advances one second per step, read by the trainer; it records
+    the learning rate each step used and can stand in for Ctrl-C at a given step."""
+
+    def __init__(self, trainer: Trainer, interrupt_at: int | None = None, start: float = 1000.0):
+        self.now, self.trainer, self.interrupt_at, self.rates = start, trainer, interrupt_at, []
+        trainer.clock = lambda: self.now
+        trainer.reporter = self
+
+    def start(self, *a): pass
+    def epoch(self, *a): pass
+    def message(self, *a): pass
+    def step(self, step, losses, fps):
+        self.now += 1.0
+        self.rates.append(self.trainer.opt_g.param_groups[0]["lr"])
+        if step == self.interrupt_at:
+            raise KeyboardInterrupt
+
+
+def _cosine(progress, lr=1e-3, lr_final=5e-5):
+    return lr_final + 0.5 * (lr - lr_final) * (1 + np.cos(np.pi * progress))
+
+
+def test_minutes_anneal_the_learning_rate_over_time_and_stop_at_an_epoch_end(tmp_path, library):
+    # 0.1 min = 6 s at one second per step: step s (1-based) runs at progress (s - 1) / 6, the
+    # budget is spent after step 6, which ends an epoch of 3 steps, long before 100 epochs.
+    cfg = TrainConfig(data=(), out=str(tmp_path), epochs=100, minutes=0.1, **SMALL)
+    trainer = Trainer(cfg, library=library, val_library=library)
+    clock = OneSecondPerStep(trainer)
+    result = trainer.fit()
+    assert result.steps == 6 and trainer.total_steps == 300
+    np.testing.assert_allclose(clock.rates, [_cosine(s / 6) for s in range(6)], rtol=1e-9)
+    obj = CK.load_dict(tmp_path / "last.pt")
+    assert obj["elapsed_seconds"] == pytest.approx(6.0)
+    # the last epoch is validated although it is not the 100th
+    assert obj["history"][-1]["epoch"] == 2 and obj["history"][-1]["val_mpjpe_mm"] is not None
+
+
+def test_minutes_survive_a_resume_with_the_same_schedule(tmp_path, library):
+    # 0.15 min = 9 s: nine steps straight, or three, Ctrl-C, and six more after --resume.
+    cfg = dict(data=(), epochs=100, minutes=0.15, **SMALL)
+    straight = Trainer(TrainConfig(out=str(tmp_path / "a"), **cfg), library=library)
+    straight_clock = OneSecondPerStep(straight)
+    straight.fit()
+    first = Trainer(TrainConfig(out=str(tmp_path / "b"), **cfg), library=library)
+    OneSecondPerStep(first, interrupt_at=3)
+    with pytest.raises(KeyboardInterrupt):
+        first.fit()
+    assert CK.load_dict(tmp_path / "b" / "last.pt")["elapsed_seconds"] == pytest.approx(3.0)
+    resumed = Trainer(TrainConfig(out=str(tmp_path / "b"), **cfg), library=library)
+    resumed_clock = OneSecondPerStep(resumed, start=50.0)  # a new process's clock reads anything
+    resumed.fit(resume=True)
+    assert straight.step == resumed.step == 9
+    assert resumed_clock.rates == straight_clock.rates[3:]
+    for (k, a), (_, b) in zip(straight.net.state_dict().items(), resumed.net.state_dict().items()):
+        assert torch.equal(a, b), k

@@ -26,6 +26,10 @@ EPILOG = """\
   [green]motionet train --data ~/mocap --init-from weights/motionet_default.pt --lr 2e-4 --epochs 50 --out runs/tuned[/]
       fine-tune the shipped network on your own mocap instead of training from scratch
 
+  [green]motionet train --data ~/mocap --out runs/hour --epochs 5000 --minutes 55 --dropout 0[/]
+      a schedule that ends on time: the learning rate anneals over 55 minutes of training,
+      however fast this machine is (--epochs only caps it)
+
   [green]motionet train --data ~/mocap --out runs/ddp --processes 2[/]
       two training processes of one thread each (DistributedDataParallel over gloo), 16 clips
       each per step; on two CPU cores about as fast as one process with two threads (1.02x)
@@ -160,7 +164,8 @@ def register(app: typer.Typer) -> None:
         checkpoint_every: Annotated[int, typer.Option(help="Save OUT/last.pt every N steps.")] = 50,
         val_every: Annotated[int, typer.Option(help="Validate every N epochs.")] = 5,
         fps: Annotated[float | None, typer.Option(help="Frame rate of AMC files when no manifest.csv gives it.", show_default=False)] = None,
-        max_minutes: Annotated[float | None, typer.Option(help="Stop cleanly after this many minutes.", show_default=False)] = None,
+        minutes: Annotated[float | None, typer.Option(help="Anneal the learning rate over this many minutes of training (summed over --resume) and stop there; --epochs becomes an upper bound. Ends the schedule on time on any machine.", show_default=False)] = None,
+        max_minutes: Annotated[float | None, typer.Option(help="Stop cleanly after this many minutes, wherever the schedule has got to.", show_default=False)] = None,
         cache: Annotated[Path | None, typer.Option(metavar="DIR", help="Cache of parsed clips (default: OUT/cache).", show_default=False)] = None,
         export: Annotated[Path | None, typer.Option("--export", metavar="FILE", help="At the end, write fp16 inference weights from the best checkpoint.", show_default=False)] = None,
         processes: Annotated[int, typer.Option(help="Training processes of one thread each, --batch-size clips each per step (DistributedDataParallel).", rich_help_panel="Run")] = 1,
@@ -183,6 +188,9 @@ def register(app: typer.Typer) -> None:
             raise CliError(f"--dropout must be in [0, 1), got {dropout:g}")
         if not 0.0 <= ema < 1.0:
             raise CliError(f"--ema must be in [0, 1), got {ema:g}")
+        for name, value in (("--minutes", minutes), ("--max-minutes", max_minutes)):
+            if value is not None and not value > 0:
+                raise CliError(f"{name} must be more than 0, got {value:g}")
         if precision not in ("fp32", "bf16"):
             raise CliError(f"--precision must be fp32 or bf16, got {precision!r}")
         stage_dilations = _parse_dilations(dilations) if dilations is not None else None
@@ -204,7 +212,7 @@ def register(app: typer.Typer) -> None:
             epochs=epochs, steps_per_epoch=steps_per_epoch, batch_size=batch_size, lr=lr,
             channels=channels, stages=stages, dilation_growth=dilation, dilations=stage_dilations, dropout=dropout, ema=ema,
             precision=precision, init_from=str(init_from) if init_from is not None else None, seed=seed, checkpoint_every=checkpoint_every,
-            val_every=val_every, fps=fps, max_minutes=max_minutes,
+            val_every=val_every, fps=fps, max_minutes=max_minutes, minutes=minutes,
             cache_dir=str(cache if cache is not None else out / "cache"),
         )
         # In a distributed run only rank 0 reports, saves and exports (the others train the same
