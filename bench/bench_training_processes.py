@@ -1,7 +1,11 @@
-"""Training throughput of `motionet train` with one process of two threads against two processes
-of one thread each (`--processes 2`), alternating in one run.
+"""Training throughput of `motionet train` configurations, alternating in one run: one process
+of two threads against two processes of one thread each (`--compare processes`, the default),
+or two processes in fp32 against bf16 (`--compare precision`), optionally with the same
+command from another checkout of the code as the "before" (`--before DIR`, e.g. a
+`git worktree` of an older commit).
 
-    python bench/bench_training_processes.py [--runs 2] [--epochs 6] [--steps-per-epoch 12]
+    python bench/bench_training_processes.py [--compare processes|precision] [--before DIR]
+                                             [--runs 2] [--epochs 6] [--steps-per-epoch 12]
                                              [--dropout 0] [--json bench/results/training_processes.json]
 
 Each run is the real CLI in a fresh process on the shared training split (parsed-clip cache
@@ -22,8 +26,12 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common  # noqa: E402
 
-CONFIGS = (("1 process x 2 threads", ["--processes", "1", "--threads", "2"]),
-           ("2 processes x 1 thread (--processes 2)", ["--processes", "2"]))
+COMPARISONS = {
+    "processes": (("1 process x 2 threads", ["--processes", "1", "--threads", "2"]),
+                  ("2 processes x 1 thread (--processes 2)", ["--processes", "2"])),
+    "precision": (("2 processes, fp32", ["--processes", "2", "--precision", "fp32"]),
+                  ("2 processes, bf16 (--precision bf16)", ["--processes", "2", "--precision", "bf16"])),
+}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -34,24 +42,30 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--epochs", type=int, default=6)
     ap.add_argument("--steps-per-epoch", type=int, default=12)
     ap.add_argument("--dropout", type=float, default=0.0)
+    ap.add_argument("--compare", choices=sorted(COMPARISONS), default="processes")
+    ap.add_argument("--before", type=Path, default=None, metavar="DIR",
+                    help="another checkout: its `motionet train` with two processes (fp32) runs first in each round")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
+    configs = [(name, options, None) for name, options in COMPARISONS[args.compare]]
+    if args.before is not None:
+        configs.insert(0, (f"2 processes, fp32, code of {args.before}", ["--processes", "2"], args.before.resolve()))
     if not args.data.is_dir():
         print(f"no training data at {args.data} (pass --data)", file=sys.stderr)
         return 2
     from model import checkpoint as CK
 
     machine = common.machine_info()
-    results: dict[str, list[dict]] = {name: [] for name, _ in CONFIGS}
+    results: dict[str, list[dict]] = {name: [] for name, _, _ in configs}
     for run in range(args.runs):
-        for name, options in CONFIGS:
+        for name, options, repo in configs:
             with tempfile.TemporaryDirectory() as tmp:
                 out = Path(tmp) / "run"
                 cmd = [sys.executable, "-m", "motionet_cli.app", "train", "--data", str(args.data), "--val", str(args.data),
                        "--out", str(out), "--cache", str(args.cache), "--epochs", str(args.epochs),
                        "--steps-per-epoch", str(args.steps_per_epoch), "--dropout", str(args.dropout),
                        "--val-every", str(10 * args.epochs), "--checkpoint-every", "100000", "--quiet", *options]
-                child = common.run_child(cmd)
+                child = common.run_child(cmd, cwd=repo)  # `-m` imports from the working directory first
                 if child.returncode != 0:
                     print(f"{name}: exit {child.returncode}\n{child.stderr_tail}", file=sys.stderr)
                     return 1
@@ -61,9 +75,9 @@ def main(argv: list[str] | None = None) -> int:
             results[name].append({"wall_s": child.wall_s, "cpu_s": child.cpu_s, "epoch_fps": fps,
                                   "epoch_s": [h["seconds"] for h in epochs], "median_fps": statistics.median(fps)})
             print(f"run {run + 1} {name}: {statistics.median(fps):,.0f} training frames/s", file=sys.stderr)
-    base = statistics.median(r["median_fps"] for r in results[CONFIGS[0][0]])
+    base = statistics.median(r["median_fps"] for r in results[configs[0][0]])
     rows = []
-    for name, _ in CONFIGS:
+    for name, _, _ in configs:
         runs = results[name]
         fps = statistics.median(r["median_fps"] for r in runs)
         rows.append([name, " / ".join(f"{r['median_fps']:,.0f}" for r in runs), f"{fps:,.0f}", f"{fps / base:.2f}",
@@ -74,7 +88,8 @@ def main(argv: list[str] | None = None) -> int:
                                rows, title=title)
     common.write_json(args.json, {
         "bench": "training_processes", "command": common.command_line(), "machine": machine,
-        "config": {"epochs": args.epochs, "steps_per_epoch": args.steps_per_epoch, "dropout": args.dropout},
+        "config": {"epochs": args.epochs, "steps_per_epoch": args.steps_per_epoch, "dropout": args.dropout,
+                   "compare": args.compare, "before": str(args.before) if args.before else None},
         "results": results, "tables": [table],
     })
     return 0

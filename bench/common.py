@@ -167,12 +167,13 @@ def _status_mb(pid: int, field: str) -> float | None:
 
 
 def run_child(cmd: Sequence[str], sample_every_s: float | None = None, env: dict | None = None,
-              timeout_s: float | None = None) -> ChildRun:
-    """Run `cmd`, measuring wall time and (via os.wait4) its peak RSS and CPU time; optionally
-    sample its RSS and VmHWM every `sample_every_s` seconds (the process itself, not its children)."""
+              timeout_s: float | None = None, cwd: Path | None = None) -> ChildRun:
+    """Run `cmd` (in `cwd`, default this one), measuring wall time and (via os.wait4) its peak
+    RSS and CPU time; optionally sample its RSS and VmHWM every `sample_every_s` seconds (the
+    process itself, not its children)."""
     full_env = dict(os.environ, **(env or {}))
     t0 = time.perf_counter()
-    proc = subprocess.Popen(list(cmd), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=full_env)
+    proc = subprocess.Popen(list(cmd), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=full_env, cwd=cwd)
     trace: list[tuple[float, float]] = []
     hwm: list[float] = []
     stop = threading.Event()
