@@ -4,6 +4,7 @@ DistributedDataParallel under torchrun (gloo on CPU, nccl on GPU)."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import random
@@ -11,8 +12,6 @@ import time
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Protocol
-
-import contextlib
 
 import numpy as np
 import torch
@@ -52,8 +51,8 @@ class TrainConfig:
     ema: float = 0.0
     # "bf16": run the network's and the discriminator's forward passes under CPU autocast to
     # bfloat16 (convolutions in bf16 with fp32 accumulation; weights, optimiser state, forward
-    # kinematics and losses stay fp32). About twice as fast per step on CPUs with AMX or
-    # AVX512-BF16 (bench/RESULTS.md); slower where bf16 is emulated.
+    # kinematics, losses and the output heads stay fp32). Faster on CPUs with AMX or
+    # AVX512-BF16 (bench/RESULTS.md, section 4); possibly slower where bf16 is emulated (not measured).
     precision: str = "fp32"
     features: int = 2  # preprocessing version
     seed: int = 0
@@ -428,7 +427,7 @@ class Trainer:
                 f"{len(self.library.skeleton_bank())} real skeletons; {self.steps_per_epoch} steps/epoch"
                 + (f"; resumed at step {self.step}" if resumed else ""))
         if self.cfg.precision == "bf16" and not _native_bf16():
-            self.reporter.message("warning: this CPU has no native bf16 arithmetic; --precision bf16 will be slower than fp32")
+            self.reporter.message("warning: this CPU has no native bf16 arithmetic; --precision bf16 may be slower than fp32")
         if self.cfg.minutes is not None:
             self.reporter.message(f"learning rate anneals over {self.cfg.minutes:g} min of training "
                                   f"({self.elapsed / 60:.1f} done) or {self.cfg.epochs} epochs, whichever ends first")

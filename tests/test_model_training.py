@@ -486,3 +486,22 @@ def test_minutes_survive_a_resume_with_the_same_schedule(tmp_path, library):
     assert resumed_clock.rates == straight_clock.rates[3:]
     for (k, a), (_, b) in zip(straight.net.state_dict().items(), resumed.net.state_dict().items()):
         assert torch.equal(a, b), k
+
+
+def test_bf16_on_a_cpu_without_native_bf16_warns_and_still_trains(tmp_path, library, monkeypatch):
+    import model.train as T
+
+    class Messages(CtrlCAtStep3):
+        def __init__(self):
+            self.lines = []
+
+        def message(self, text):
+            self.lines.append(text)
+
+        def step(self, *a): pass
+
+    monkeypatch.setattr(T, "_native_bf16", lambda: False)
+    messages = Messages()
+    Trainer(TrainConfig(data=(), out=str(tmp_path), epochs=1, precision="bf16", **SMALL), messages, library=library).fit()
+    assert any("no native bf16" in line for line in messages.lines), messages.lines
+    assert CK.load_dict(tmp_path / "last.pt")["step"] == SMALL["steps_per_epoch"]

@@ -157,7 +157,7 @@ def register(app: typer.Typer) -> None:
         dilations: Annotated[str | None, typer.Option(metavar="LIST", help="Per-stage dilations, e.g. 1,1,3 (overrides --dilation and sets --stages).", show_default=False)] = None,
         dropout: Annotated[float, typer.Option(help="Dropout after every conv block.")] = 0.1,
         ema: Annotated[float, typer.Option(metavar="DECAY", help="Keep a moving average of the weights with this decay per step, e.g. 0.999, and save, validate and export it (0: off).")] = 0.0,
-        precision: Annotated[str, typer.Option(metavar="fp32|bf16", help="Arithmetic of the training forward passes: bf16 autocasts the convolutions (weights, optimiser and losses stay fp32); about 1.5x faster per step on CPUs with AMX or AVX512-BF16, slower without.")] = "fp32",
+        precision: Annotated[str, typer.Option(metavar="fp32|bf16", help="Arithmetic of the training forward passes: bf16 autocasts the convolutions (weights, optimiser and losses stay fp32); faster on CPUs with AMX or AVX512-BF16 (1.2x over an hour measured); may be slower without.")] = "fp32",
         init_from: Annotated[Path | None, typer.Option("--init-from", metavar="FILE", help="Start from this checkpoint or weights file (fine-tune; with more --stages, grow it) instead of from scratch.", show_default=False)] = None,
         seed: Annotated[int, typer.Option(help="Random seed (fixed seed = reproducible run).")] = 0,
         resume: Annotated[bool, typer.Option("--resume", help="Continue from OUT/last.pt.")] = False,
