@@ -26,6 +26,9 @@ from .network import MotioNet, NetworkConfig, RotationDiscriminator
 from .sampler import Batch, Sampler, SamplerConfig
 
 
+PRECISIONS = ("fp32", "bf16")  # TrainConfig.precision
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     data: tuple[str, ...]
@@ -186,8 +189,8 @@ def val_mpjpe_mm(net: nn.Module, batch: Batch) -> float:
 class Trainer:
     def __init__(self, config: TrainConfig, reporter: Reporter | None = None,
                  library: MotionLibrary | None = None, val_library: MotionLibrary | None = None):
-        if config.precision not in ("fp32", "bf16"):
-            raise ValueError(f"precision must be fp32 or bf16, got {config.precision!r}")
+        if config.precision not in PRECISIONS:
+            raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {config.precision!r}")
         self.cfg = config
         self.out = Path(config.out)
         self.reporter = reporter or SilentReporter()
@@ -375,9 +378,9 @@ class Trainer:
         n = self.cfg.batch_size
         with self._autocast():
             bones, quats, depth, logits = self.net(torch.cat([batch.uv, tpose.uv]), torch.cat([batch.confidence, tpose.confidence]))
-        tq = quats[n:].float()
+        # (fp32 even under bf16 autocast: the heads run in fp32, `network.in_fp32`)
+        tq = quats[n:]
         bones, quats, depth, logits = bones[:n], quats[:n], depth[:n], logits[:n]
-        bones, quats, depth, logits = bones.float(), quats.float(), depth.float(), logits.float()
         with self._autocast():
             fake_scores = self._scores_for_generator(quats).float()
         # Positions from the true skeleton: the pose terms judge rotations, E_S has its own term.

@@ -16,17 +16,14 @@ from model.network import MotioNet, NetworkConfig, RotationDiscriminator
 from model.preprocess import NUM_FEATURES, fill_missing_root, make_features
 from model.sampler import Sampler, SamplerConfig, mean_bone_length
 from model.synthetic import walking_library
-from model.train import Trainer, TrainConfig
+from model.train import SilentReporter, Trainer, TrainConfig
 
 SMALL = dict(channels=32, stages=1, batch_size=4, steps_per_epoch=3, checkpoint_every=2, val_every=1)
 
 
-class CtrlCAtStep3:
+class CtrlCAtStep3(SilentReporter):
     """A reporter standing in for a user pressing Ctrl-C mid-run: fit() must save, then re-raise."""
 
-    def start(self, *a): pass
-    def epoch(self, *a): pass
-    def message(self, *a): pass
     def step(self, step, losses, fps):
         if step == 3:
             raise KeyboardInterrupt
@@ -430,7 +427,7 @@ def test_learning_rate_follows_a_cosine_and_never_rises_above_the_start(library)
     assert max(rates) == pytest.approx(1e-6)
 
 
-class OneSecondPerStep:
+class OneSecondPerStep(SilentReporter):
     """A fake training clock that advances one second per step, read by the trainer; it records
     the learning rate each step used and can stand in for Ctrl-C at a given step."""
 
@@ -439,9 +436,6 @@ class OneSecondPerStep:
         trainer.clock = lambda: self.now
         trainer.reporter = self
 
-    def start(self, *a): pass
-    def epoch(self, *a): pass
-    def message(self, *a): pass
     def step(self, step, losses, fps):
         self.now += 1.0
         self.rates.append(self.trainer.opt_g.param_groups[0]["lr"])
@@ -491,14 +485,12 @@ def test_minutes_survive_a_resume_with_the_same_schedule(tmp_path, library):
 def test_bf16_on_a_cpu_without_native_bf16_warns_and_still_trains(tmp_path, library, monkeypatch):
     import model.train as T
 
-    class Messages(CtrlCAtStep3):
+    class Messages(SilentReporter):
         def __init__(self):
             self.lines = []
 
         def message(self, text):
             self.lines.append(text)
-
-        def step(self, *a): pass
 
     monkeypatch.setattr(T, "_native_bf16", lambda: False)
     messages = Messages()
