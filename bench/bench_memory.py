@@ -85,7 +85,7 @@ def write_long_video(source: Path, target: Path, minutes: float, size: tuple[int
 
 def child_keypoints(minutes: float, threads: int, weights: Path, out_dir: Path) -> dict:
     """Keypoints -> motion -> BVH for `minutes` of looped OpenPose keypoints; own memory figures."""
-    from detectors.keypoints import Keypoints2D
+    from model.keypoints import Keypoints2D
     from detectors.openpose_json import read_openpose_dir
     from motionet_cli import pipeline as P
     from motionet_cli.progress import Reporter

@@ -252,7 +252,7 @@ def write_json(path: Path | None, payload: dict) -> None:
     """Write `payload` (with indentation) atomically to `path`; nothing when path is None."""
     if path is None:
         return
-    from motionet_cli.atomic import write_text_atomic
+    from model.atomic import write_text_atomic
 
     path = Path(path)
     payload = dict(payload, machine_end={"loadavg_1min": round(os.getloadavg()[0], 2),

@@ -38,7 +38,7 @@ sys.path.insert(0, str(REPO))
 from detectors import layouts as L  # noqa: E402
 from detectors.openpose_json import link_tracks, read_openpose_raw, select_person  # noqa: E402
 from model import detector_noise as DN  # noqa: E402
-from motionet_cli.atomic import write_text_atomic  # noqa: E402
+from model.atomic import write_text_atomic  # noqa: E402
 
 VIDEO = "data/video/sports2d_demo.mp4"
 OPENPOSE = "data/openpose/motionet_example_0"

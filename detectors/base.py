@@ -12,7 +12,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from detectors.keypoints import Keypoints2D
+from model.keypoints import Keypoints2D
 from detectors.video import VideoInfo
 from model.errors import InputError
 

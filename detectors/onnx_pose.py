@@ -34,7 +34,7 @@ import numpy as np
 
 from detectors import layouts
 from detectors import tracking as tr
-from detectors.keypoints import Keypoints2D
+from model.keypoints import Keypoints2D
 from detectors.video import VideoInfo
 from model.errors import InputError
 

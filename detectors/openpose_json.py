@@ -31,9 +31,9 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from detectors import layouts as L
-from detectors.keypoints import Keypoints2D
+from model.keypoints import Keypoints2D
 from model.errors import InputError
-from motionet_cli.atomic import write_text_atomic
+from model.atomic import write_text_atomic
 
 _SUFFIX = "_keypoints.json"
 # Refuse numbering so sparse that the clip would be mostly invented empty frames.

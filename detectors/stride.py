@@ -15,7 +15,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from detectors.keypoints import Keypoints2D
+from model.keypoints import Keypoints2D
 
 
 def detection_stride(video_fps: float, detect_fps: float | None) -> int:

@@ -27,7 +27,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from detectors.keypoints import Keypoints2D
+from model.keypoints import Keypoints2D
 
 from . import camera as C
 from . import checkpoint as CK

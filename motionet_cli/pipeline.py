@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
 from detectors import stride as ST
-from detectors.keypoints import Keypoints2D
+from model.keypoints import Keypoints2D
 from model import skeleton as S
 
 from .errors import CliError, PipelineError

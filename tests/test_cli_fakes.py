@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from detectors.keypoints import Keypoints2D
+from model.keypoints import Keypoints2D
 from model import quaternion as Q
 from model import skeleton as S
 from model.motion import Motion

@@ -7,7 +7,7 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from detectors.keypoints import Keypoints2D
+from model.keypoints import Keypoints2D
 from model import camera as C
 from model import inference as I
 from model import skeleton as S

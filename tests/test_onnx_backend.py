@@ -10,7 +10,7 @@ from torch import nn
 
 pytest.importorskip("onnxruntime")
 
-from detectors.keypoints import Keypoints2D  # noqa: E402
+from model.keypoints import Keypoints2D  # noqa: E402
 from model import camera as C  # noqa: E402
 from model import inference as I  # noqa: E402
 from model import onnx_backend as OB  # noqa: E402

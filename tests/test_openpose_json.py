@@ -11,7 +11,7 @@ import pytest
 
 from detectors import layouts as L
 from detectors import openpose_json as OJ
-from detectors.keypoints import Keypoints2D
+from model.keypoints import Keypoints2D
 from model import skeleton as S
 from model.errors import InputError
 

@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from test_cli_fakes import BONES, FakePredictor, fake_keypoints, install_fake_predictor, write_openpose_folder
 from test_reliability_support import FUZZ, time_limit
 
-from detectors.keypoints import Keypoints2D
+from model.keypoints import Keypoints2D
 from model import kinematics as K
 from model import quaternion as Q
 from model import skeleton as S

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from test_cli_fakes import BONES, FakePredictor, fake_keypoints
 
-from detectors.keypoints import Keypoints2D
+from model.keypoints import Keypoints2D
 from model import quaternion as Q
 from model import skeleton as S
 from model.camera import normalised_to_pixels

@@ -26,7 +26,7 @@ from model import quaternion as Q
 from model import skeleton as S
 from model.errors import InputError
 from model.motion import Motion
-from motionet_cli.atomic import write_text_atomic
+from model.atomic import write_text_atomic
 
 UNIT_SCALE: dict[str, float] = {"cm": 100.0, "m": 1.0}
 ROTATION_ORDERS: tuple[str, ...] = ("ZXY", "ZYX", "XYZ", "XZY", "YXZ", "YZX")

@@ -25,7 +25,7 @@ from model import quaternion as Q
 from model import skeleton as S
 from model.motion import Motion
 from motionet_cli import __version__
-from motionet_cli.atomic import write_bytes_atomic
+from model.atomic import write_bytes_atomic
 
 MESH_NODE = S.NUM_JOINTS  # index of the skinned-mesh node, after the 17 joint nodes
 _STICK_WIDTH = 0.08  # tetrahedron base half-width as a fraction of the bone length

@@ -18,7 +18,7 @@ import numpy as np
 
 from model import skeleton as S
 from model.motion import Motion
-from motionet_cli.atomic import atomic_path, write_text_atomic
+from model.atomic import atomic_path, write_text_atomic
 
 # Fixed zip member timestamp: numpy's savez stamps the current time, which would make two exports
 # of the same Motion differ; writing the members ourselves keeps the file byte-identical.

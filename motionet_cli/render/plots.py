@@ -14,7 +14,7 @@ import numpy as np
 
 from model import quaternion as Q
 from model import skeleton as S
-from motionet_cli.atomic import write_bytes_atomic
+from model.atomic import write_bytes_atomic
 
 PLOT_NAMES: tuple[str, ...] = ("trajectory_top.png", "root_height.png", "foot_contacts.png", "rotation_speed.png")
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from detectors.keypoints import Keypoints2D
+from model.keypoints import Keypoints2D
 from model import skeleton as S
 
 from .camera_view import ViewCamera, camera_from_alignment, fit_distance, orbit_camera, yaw_of_camera

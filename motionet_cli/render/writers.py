@@ -1,5 +1,5 @@
 """Writing rendered frames: MP4 (OpenCV, mp4v), GIF (Pillow, or imageio when Pillow is
-missing) and PNG. Every writer is atomic (`motionet_cli.atomic`): the result appears under its
+missing) and PNG. Every writer is atomic (`model.atomic`): the result appears under its
 name only once complete, so an interrupted render leaves nothing half-written.
 """
 
@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from model.errors import InputError
-from motionet_cli.atomic import atomic_path, write_bytes_atomic
+from model.atomic import atomic_path, write_bytes_atomic
 
 from .draw import PALETTE, Palette
 
