@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+from scipy.spatial.transform import Rotation
 
 from . import quaternion as Q
 
@@ -27,6 +28,17 @@ class CameraRanges:
     roll_std: float = 4.0
     depth: tuple[float, float] = (14.0, 60.0)  # ~3.5 m to ~15 m for a 1.75 m person
     focal_scale: tuple[float, float] = (0.8, 1.25)  # error of the assumed focal length
+    # > 0: roll uniform in +-roll_uniform degrees instead of Gaussian with roll_std.
+    roll_uniform: float = 0.0
+    # Where the subject's clip centre lands in the image, normalised coordinates: uniform in
+    # +-off_centre[0] horizontally and +-off_centre[1] vertically ((0, 0): on the optical axis).
+    off_centre: tuple[float, float] = (0.0, 0.0)
+
+
+# What people really film with (issue 18): floor level up to a ceiling mount looking down
+# about 60 degrees, +-15 degrees of roll, and the subject anywhere in a 16:9 frame whose focal
+# length is the image diagonal (|u| <= 0.4, |v| <= 0.22 of the focal length at the frame edge).
+WIDE_CAMERAS = CameraRanges(elevation=(-20.0, 60.0), roll_uniform=15.0, off_centre=(0.35, 0.18))
 
 
 def _axis_angle_quat(axis: tuple[float, float, float], angle: torch.Tensor) -> torch.Tensor:
@@ -45,11 +57,76 @@ def random_view_rotation(batch: int, ranges: CameraRanges, generator: torch.Gene
     lo, hi = ranges.elevation
     # A camera looking down at the subject sees the world tilted toward it: rotate about +X.
     pitch = torch.deg2rad(lo + (hi - lo) * u[:, 1])
-    roll = torch.deg2rad(torch.randn(batch, generator=generator) * ranges.roll_std)
+    if ranges.roll_uniform > 0:
+        roll = torch.deg2rad((2.0 * torch.rand(batch, generator=generator) - 1.0) * ranges.roll_uniform)
+    else:
+        roll = torch.deg2rad(torch.randn(batch, generator=generator) * ranges.roll_std)
     q_yaw = _axis_angle_quat((0.0, 1.0, 0.0), yaw)
     q_pitch = _axis_angle_quat((1.0, 0.0, 0.0), pitch)
     q_roll = _axis_angle_quat((0.0, 0.0, 1.0), roll)
     return Q.qmul(q_roll, Q.qmul(q_pitch, q_yaw))
+
+
+def random_off_centre_rotation(batch: int, ranges: CameraRanges, generator: torch.Generator) -> torch.Tensor | None:
+    """Camera rotations `(B, 4)` that move the optical-axis point to a random image position
+    within `ranges.off_centre` (normalised coordinates), or None when the range is zero (no
+    random numbers are drawn then, so on-axis sampling streams stay as they were)."""
+    if ranges.off_centre[0] <= 0 and ranges.off_centre[1] <= 0:
+        return None
+    u = (2.0 * torch.rand(batch, 2, generator=generator) - 1.0) * torch.tensor(ranges.off_centre)
+    ray = torch.cat([u, -torch.ones(batch, 1)], dim=-1)
+    mats = np.stack([look_at_matrix(r) for r in ray.numpy().astype(np.float64)])
+    # M maps on-axis camera coordinates onto the off-axis ones: p_off = M p_on puts the
+    # point (0, 0, -d) on the ray.
+    return torch.tensor(Q.from_scipy(Rotation.from_matrix(mats), (batch,)), dtype=torch.float32)
+
+
+def look_at_matrix(ray: np.ndarray) -> np.ndarray:
+    """`(3, 3)` rotation R taking the optical axis (0, 0, -1) onto the direction `ray (3,)` by
+    the shortest arc (no twist about the ray). A camera whose frame is R^T of this one looks
+    straight at `ray`: points map as p_virtual = R^T p, and back as p = R p_virtual."""
+    a = np.array([0.0, 0.0, -1.0])
+    b = np.asarray(ray, dtype=np.float64)
+    b = b / np.linalg.norm(b)
+    axis = np.cross(a, b)
+    s, c = np.linalg.norm(axis), float(a @ b)
+    if s < 1e-12:
+        return np.eye(3)
+    k = axis / s
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + s * kx + (1.0 - c) * (kx @ kx)  # Rodrigues
+
+
+def rotate_normalised(uv: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """Normalised image coordinates `(..., 2)` seen by a camera rotated about its centre:
+    the ray (u, v, -1) becomes `rotation @ ray`, re-projected. A pure rotation of the camera is
+    this homography of the image, so keypoints can be moved to a virtual camera exactly."""
+    uv = np.asarray(uv, dtype=np.float64)
+    rays = np.concatenate([uv, -np.ones(uv.shape[:-1] + (1,))], axis=-1) @ np.asarray(rotation).T
+    depth = np.maximum(-rays[..., 2], 1e-6)
+    return rays[..., :2] / depth[..., None]
+
+
+def up_in_camera(q_world_to_camera: torch.Tensor) -> torch.Tensor:
+    """World up (+Y) expressed in the camera frame, `(..., 3)` unit vectors, for world ->
+    camera rotations `(..., 4)`."""
+    up = torch.zeros(q_world_to_camera.shape[:-1] + (3,), dtype=q_world_to_camera.dtype)
+    up[..., 1] = 1.0
+    return Q.qrotate(q_world_to_camera, up)
+
+
+def pitch_roll_deg(up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Camera pitch and roll in degrees from world up in the camera frame `up (..., 3)`.
+
+    pitch > 0: the camera looks down (its view axis -Z points below the horizon, so world up
+    leans toward +Z: up_z = sin(pitch)); roll: the camera's turn about its view axis, with
+    up_x = -cos(pitch) sin(roll), up_y = cos(pitch) cos(roll). The inverse of the pitch and
+    roll of `random_view_rotation`."""
+    up = np.asarray(up, dtype=np.float64)
+    up = up / np.linalg.norm(up, axis=-1, keepdims=True)
+    pitch = np.degrees(np.arcsin(np.clip(up[..., 2], -1.0, 1.0)))
+    roll = np.degrees(np.arctan2(-up[..., 0], up[..., 1]))
+    return pitch, roll
 
 
 def project(points: torch.Tensor, min_depth: float = 1e-3) -> tuple[torch.Tensor, torch.Tensor]:
@@ -83,3 +160,22 @@ def default_focal_px(image_size: tuple[int, int]) -> float:
     24-28 mm equivalent, i.e. 0.6-0.7 x diagonal, and many clips are cropped or zoomed)."""
     w, h = image_size
     return float(math.hypot(w, h))
+
+
+def rectify_to_subject(uv: np.ndarray, confidence: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Keypoints `uv (T, 17, 2)` (normalised, real camera) as seen by a virtual camera turned
+    about its centre to look straight at the performer (the median ray of the root over the
+    frames where it is seen), and that turn `M (3, 3)`: p_real = M p_virtual.
+
+    The networks were trained with the performer on the optical axis; off-axis, the same pose
+    projects differently (a performer at the top of a wide frame is seen a little from below),
+    and a network reading the off-axis keypoints as on-axis ones tilts the whole body. Missing
+    joints (confidence 0) stay at 0."""
+    uv = np.asarray(uv, dtype=np.float64)
+    seen = np.asarray(confidence)[:, 0] > 0
+    if not seen.any():
+        return uv.copy(), np.eye(3)
+    centre = np.median(uv[seen, 0], axis=0)
+    turn = look_at_matrix(np.array([centre[0], centre[1], -1.0]))
+    out = rotate_normalised(uv, turn.T)
+    return np.where((np.asarray(confidence) > 0)[..., None], out, 0.0), turn

@@ -50,6 +50,17 @@ class Batch:
     depth: torch.Tensor  # (B, T)
     contacts: torch.Tensor  # (B, T, 2) float 0/1
     metres_per_unit: torch.Tensor  # (B,)
+    up: torch.Tensor | None = None  # (B, 3) world up (gravity reversed) in the camera frame
+    # (B,) how much the assumed focal length overstates the true one: `root` is where the root
+    # would be for the assumed focal; the true camera-frame root is root * (1, 1, focal_scale).
+    focal_scale: torch.Tensor | None = None
+
+    def true_root(self) -> torch.Tensor:
+        """`(B, T, 3)` the root's real camera-frame position (skeleton units)."""
+        if self.focal_scale is None:
+            return self.root
+        return self.root * torch.stack([torch.ones_like(self.focal_scale), torch.ones_like(self.focal_scale),
+                                        self.focal_scale], dim=-1)[:, None]
 
 
 def mean_bone_length(bones: np.ndarray) -> np.ndarray:
@@ -160,6 +171,10 @@ class Sampler:
         nearest = (d0[:, None, None] - cam[..., 2]).amin(dim=(1, 2))
         d0 = d0 + (0.5 * d0 - nearest).clamp_min(0.0)
         cam = cam - torch.stack([torch.zeros(B), torch.zeros(B), d0], dim=-1)[:, None, None]
+        q_off = C.random_off_centre_rotation(B, cfg.camera, g)
+        if q_off is not None:  # turn the camera about its centre: the subject moves off-axis
+            q_view = Q.qmul(q_off, q_view)
+            cam = Q.qrotate(q_off[:, None, None], cam)
         uv, depth = C.project(cam)
         f_lo, f_hi = cfg.camera.focal_scale
         focal_scale = torch.exp(torch.empty(B).uniform_(np.log(f_lo), np.log(f_hi), generator=g))
@@ -172,7 +187,8 @@ class Sampler:
         return Batch(
             uv=uv, confidence=confidence, bones=bones, quats=quats,
             positions=cam - cam[:, :, :1], root=root, depth=root_depth,
-            contacts=contacts, metres_per_unit=scale,
+            contacts=contacts, metres_per_unit=scale, up=C.up_in_camera(q_view),
+            focal_scale=focal_scale,
         )
 
     def _corrupt(self, uv: torch.Tensor, clean: bool | None):

@@ -1,0 +1,154 @@
+"""Gravity from the view: where world up points in the camera frame, estimated for a whole clip
+from its 2D keypoints, so that the world frame stands upright even when no floor can be fitted
+to the feet (one-legged stance, a high camera, too few contacts).
+
+A small temporal convolution network (`GravityNet`) reads the shared preprocessing's features
+(`model.preprocess.make_features`) of the keypoints *as seen by a virtual camera looking
+straight at the performer* (`camera.rectify_to_subject`), predicts world up for every frame
+with a weight, and pools them into one unit vector for the clip. It is trained on the same
+mocap and random cameras as MotioNet, widened to what people film with (`camera.WIDE_CAMERAS`:
+pitch -20..60 degrees, roll +-15, the performer anywhere in the frame), see
+`model.gravity_train`. The cues it can use are the ones a person uses: how upright bodies
+usually stand and walk, foreshortening of the legs and torso, and the ellipses that the
+shoulders, hips and feet trace as the performer turns and moves over the floor.
+
+Why a separate network and not a head on E_Q: it trains in minutes on its own, its weights are
+a small file of their own, and MotioNet's shipped weights stay exactly as they are.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from . import camera as C
+from .network import FeatureNorm, conv_block
+from .preprocess import DEFAULT_VERSION, NUM_FEATURES, feature_missing_mask, make_features
+
+DEFAULT_GRAVITY_WEIGHTS = Path(__file__).resolve().parent.parent / "weights" / "gravity_default.pt"
+
+
+@dataclass(frozen=True)
+class GravityConfig:
+    channels: int = 128
+    dilations: tuple[int, ...] = (1, 2, 4, 8)
+    features: int = DEFAULT_VERSION
+
+    def to_dict(self) -> dict:
+        return {"channels": self.channels, "dilations": list(self.dilations), "features": self.features}
+
+    @staticmethod
+    def from_dict(d: dict) -> "GravityConfig":
+        return GravityConfig(channels=int(d["channels"]), dilations=tuple(int(x) for x in d["dilations"]),
+                             features=int(d["features"]))
+
+
+@dataclass(frozen=True)
+class GravityEstimate:
+    """World up in the real camera frame for one clip.
+
+    up: `(3,)` unit vector (camera X right, Y up, Z toward the viewer).
+    pitch_deg, roll_deg: the camera's pitch (> 0 looking down) and roll, `camera.pitch_roll_deg`.
+    spread_deg: the frame-weighted RMS angle between the per-frame estimates and the pooled
+        one: a large spread means the frames disagree (a moving camera, or poses the network
+        cannot read), so the estimate deserves less trust.
+    """
+
+    up: np.ndarray
+    pitch_deg: float
+    roll_deg: float
+    spread_deg: float
+
+    @staticmethod
+    def from_up(up: np.ndarray, spread_deg: float = 0.0) -> "GravityEstimate":
+        up = np.asarray(up, dtype=np.float64)
+        up = up / np.linalg.norm(up)
+        pitch, roll = C.pitch_roll_deg(up)
+        return GravityEstimate(up=up, pitch_deg=float(pitch), roll_deg=float(roll), spread_deg=float(spread_deg))
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["up"] = [float(x) for x in self.up]
+        return d
+
+
+class GravityNet(nn.Module):
+    """Features `(B, F, T)` -> per-frame up `(B, T, 3)` (unit) and pooling weights `(B, T)`."""
+
+    def __init__(self, cfg: GravityConfig = GravityConfig()):
+        super().__init__()
+        self.config = cfg
+        n_in = NUM_FEATURES[cfg.features]
+        self.norm = FeatureNorm(n_in)
+        layers = [conv_block(n_in, cfg.channels, 1, 0.0)]
+        layers += [conv_block(cfg.channels, cfg.channels, 3, 0.0, dilation=d) for d in cfg.dilations]
+        self.body = nn.Sequential(*layers)
+        self.head = nn.Conv1d(cfg.channels, 4, 1)
+
+    def forward(self, uv: torch.Tensor, confidence: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """uv `(B, T, 17, 2)` normalised coordinates of the virtual camera, confidence `(B, T, 17)`."""
+        v = self.config.features
+        x = self.norm(make_features(uv, confidence, v), feature_missing_mask(confidence, v))
+        out = self.head(self.body(x)).transpose(1, 2)  # (B, T, 4)
+        up = nn.functional.normalize(out[..., :3], dim=-1)
+        seen = (confidence > 0).float().mean(dim=-1)  # frames with no person get no say
+        weight = torch.softmax(out[..., 3] + torch.log(seen.clamp_min(1e-6)), dim=1)
+        return up, weight
+
+
+def pool(up: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    """Clip-level unit up `(B, 3)` from per-frame `up (B, T, 3)` and weights `(B, T)` (sum 1)."""
+    return nn.functional.normalize((up * weight[..., None]).sum(dim=1), dim=-1)
+
+
+def angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle in degrees between unit vectors `(..., 3)`."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    cos = np.sum(a * b, axis=-1) / (np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1))
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+@torch.no_grad()
+def estimate_gravity(net: GravityNet, uv: np.ndarray, confidence: np.ndarray) -> GravityEstimate:
+    """World up in the real camera frame for one clip: uv `(T, 17, 2)` normalised image
+    coordinates (of the real camera, at any frame rate the net was trained near: 30 fps),
+    confidence `(T, 17)`, 0 = missing."""
+    uv_v, turn = C.rectify_to_subject(uv, confidence)
+    net.eval()
+    up_t, w_t = net(torch.tensor(uv_v[None], dtype=torch.float32), torch.tensor(confidence[None], dtype=torch.float32))
+    pooled = pool(up_t, w_t)[0].numpy().astype(np.float64)
+    per_frame = up_t[0].numpy().astype(np.float64)
+    weight = w_t[0].numpy().astype(np.float64)
+    spread = float(np.sqrt(np.sum(weight * angle_deg(per_frame, pooled[None]) ** 2)))
+    return GravityEstimate.from_up(turn @ pooled, spread)
+
+
+def save_gravity(net: GravityNet, path: Path, metadata: dict | None = None) -> None:
+    """Write `{config, model, metadata}` atomically (torch.save of plain tensors and dicts)."""
+    from .atomic import atomic_path
+
+    with atomic_path(path) as tmp:
+        torch.save({"kind": "motionet-gravity", "config": net.config.to_dict(), "model": net.state_dict(),
+                    "metadata": metadata or {}}, tmp)
+
+
+def load_gravity(path: Path = DEFAULT_GRAVITY_WEIGHTS) -> GravityNet:
+    """Load a gravity network written by `save_gravity` (weights only; no code is unpickled)."""
+    from .errors import InputError
+
+    try:
+        obj = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise InputError("no such gravity weights file", path) from None
+    except Exception as exc:  # noqa: BLE001  a corrupt or foreign file
+        raise InputError(f"not a motionet gravity weights file ({type(exc).__name__})", path) from None
+    if not isinstance(obj, dict) or obj.get("kind") != "motionet-gravity":
+        raise InputError("not a motionet gravity weights file", path)
+    net = GravityNet(GravityConfig.from_dict(obj["config"]))
+    net.load_state_dict(obj["model"])
+    return net.eval()

@@ -1,0 +1,188 @@
+"""Training and scoring of the gravity network (`model.gravity`) on mocap seen by the widened
+random cameras (`camera.WIDE_CAMERAS`), with simulated detector noise, exactly as inference sees
+keypoints: rectified to a virtual camera that looks at the performer.
+
+`python -m model.gravity_train --data DIR --out RUN [--val DIR] [--minutes M] [--resume]`
+writes RUN/last.pt (resumable: network, optimiser, step, sampler streams) every
+`--checkpoint-every` steps and RUN/gravity.pt (weights only, what inference loads) at the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from . import camera as C
+from .gravity import GravityConfig, GravityNet, angle_deg, pool, save_gravity
+from .library import MotionLibrary, build_library
+from .preprocess import feature_missing_mask, make_features
+from .sampler import Batch, Sampler, SamplerConfig
+
+
+@dataclass(frozen=True)
+class GravityTrainConfig:
+    steps: int = 20000
+    batch_size: int = 32
+    lr: float = 1e-3
+    minutes: float | None = None  # stop (and end the cosine) after this much training time
+    checkpoint_every: int = 250
+    seed: int = 0
+    cameras: C.CameraRanges = C.WIDE_CAMERAS
+
+
+def rectified(batch: Batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """A batch's keypoints and world up in each clip's virtual camera (`camera.rectify_to_subject`):
+    uv `(B, T, 17, 2)`, confidence `(B, T, 17)`, up `(B, 3)`."""
+    uv = batch.uv.numpy().astype(np.float64)
+    conf = batch.confidence.numpy()
+    up = batch.up.numpy().astype(np.float64)
+    out_uv, out_up = np.empty_like(uv), np.empty_like(up)
+    for b in range(uv.shape[0]):
+        out_uv[b], turn = C.rectify_to_subject(uv[b], conf[b])
+        out_up[b] = turn.T @ up[b]
+    return (torch.tensor(out_uv, dtype=torch.float32), batch.confidence,
+            torch.tensor(out_up, dtype=torch.float32))
+
+
+def _sampler(library: MotionLibrary, cameras: C.CameraRanges, seed: int, evaluation: bool = False) -> Sampler:
+    if evaluation:  # fixed, unaugmented skeletons: each clip as recorded
+        cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0, camera=cameras)
+    else:
+        cfg = SamplerConfig(camera=cameras)
+    return Sampler(library, cfg, seed=seed)
+
+
+def fit_feature_statistics(net: GravityNet, sampler: Sampler, batches: int = 8, batch_size: int = 32) -> None:
+    """Set `net.norm`'s mean/std from sampled training inputs (present joints only)."""
+    feats = []
+    for _ in range(batches):
+        uv, conf, _ = rectified(sampler.sample(batch_size))
+        f = make_features(uv, conf, net.config.features)
+        m = feature_missing_mask(conf, net.config.features)
+        feats.append(f.masked_fill(m, float("nan")).transpose(1, 2).reshape(-1, f.shape[1]))
+    x = torch.cat(feats).numpy()
+    net.norm.mean.copy_(torch.tensor(np.nanmean(x, axis=0), dtype=torch.float32)[:, None])
+    net.norm.std.copy_(torch.tensor(np.nanstd(x, axis=0) + 1e-3, dtype=torch.float32)[:, None])
+
+
+@torch.no_grad()
+def score(net: GravityNet, library: MotionLibrary, cameras: C.CameraRanges = C.WIDE_CAMERAS,
+          seed: int = 2020, clean: bool = False) -> dict:
+    """Gravity error over every clip of `library`, each seen once by a seeded random camera:
+    median and mean angle (degrees) between estimated and true up, and pitch and roll errors."""
+    from .gravity import estimate_gravity
+
+    sampler = _sampler(library, cameras, seed, evaluation=True)
+    angles, pitch_err, roll_err = [], [], []
+    for clip in library.clips:
+        batch = sampler.sample_clip(clip, clean=clean)
+        est = estimate_gravity(net, batch.uv[0].numpy(), batch.confidence[0].numpy())
+        true = batch.up[0].numpy().astype(np.float64)
+        p, r = C.pitch_roll_deg(true)
+        angles.append(float(angle_deg(est.up, true)))
+        pitch_err.append(abs(est.pitch_deg - float(p)))
+        roll_err.append(abs(est.roll_deg - float(r)))
+    return {
+        "clips": len(angles),
+        "angle_median_deg": float(np.median(angles)), "angle_mean_deg": float(np.mean(angles)),
+        "pitch_median_deg": float(np.median(pitch_err)), "pitch_mean_deg": float(np.mean(pitch_err)),
+        "roll_median_deg": float(np.median(roll_err)), "roll_mean_deg": float(np.mean(roll_err)),
+    }
+
+
+def train(library: MotionLibrary, out: Path, config: GravityTrainConfig = GravityTrainConfig(),
+          net_config: GravityConfig = GravityConfig(), resume: bool = False,
+          val_library: MotionLibrary | None = None, log=print) -> GravityNet:
+    """Train (or `resume`) a gravity network; checkpoints in `out`. Returns the trained net."""
+    out.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(config.seed)
+    sampler = _sampler(library, config.cameras, config.seed)
+    net = GravityNet(net_config)
+    opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=1e-4)
+    step, elapsed = 0, 0.0
+    last = out / "last.pt"
+    if resume and last.exists():
+        state = torch.load(last, map_location="cpu", weights_only=False)
+        net.load_state_dict(state["model"])
+        opt.load_state_dict(state["optimizer"])
+        sampler.load_state_dict(state["sampler"])
+        step, elapsed = int(state["step"]), float(state["elapsed"])
+        log(f"resumed at step {step} ({elapsed / 60:.1f} min)")
+    else:
+        fit_feature_statistics(net, sampler)
+
+    def save_checkpoint() -> None:
+        torch.save({"model": net.state_dict(), "optimizer": opt.state_dict(), "sampler": sampler.state_dict(),
+                    "step": step, "elapsed": elapsed, "config": net_config.to_dict()}, out / "last.tmp")
+        (out / "last.tmp").replace(last)
+
+    budget = None if config.minutes is None else 60.0 * config.minutes
+    net.train()
+    t0 = time.monotonic() - elapsed
+    history = []
+    while step < config.steps and (budget is None or elapsed < budget):
+        progress = step / config.steps if budget is None else max(step / config.steps, elapsed / budget)
+        for group in opt.param_groups:
+            group["lr"] = config.lr * 0.5 * (1.0 + math.cos(math.pi * min(progress, 1.0)))
+        uv, conf, up = rectified(sampler.sample(config.batch_size))
+        per_frame, weight = net(uv, conf)
+        pooled = pool(per_frame, weight)
+        # The clip's pooled estimate is what inference uses; the per-frame term keeps every
+        # frame's prediction meaningful so that the pooling weights have something to choose.
+        loss = (1.0 - (pooled * up).sum(-1)).mean() + 0.25 * (1.0 - (per_frame * up[:, None]).sum(-1)).mean()
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        step += 1
+        elapsed = time.monotonic() - t0
+        if step % 50 == 0:
+            err = float(angle_deg(pooled.detach().numpy(), up.numpy()).mean())
+            history.append({"step": step, "minutes": elapsed / 60, "loss": float(loss.detach()), "angle_deg": err})
+            log(f"step {step} {elapsed / 60:.1f} min loss {float(loss.detach()):.4f} batch angle {err:.2f} deg")
+        if step % config.checkpoint_every == 0:
+            save_checkpoint()
+    save_checkpoint()
+    net.eval()
+    metadata = {"steps": step, "minutes": elapsed / 60, "cameras": repr(config.cameras),
+                "training_clips": len(library.clips), "training_frames": library.num_frames}
+    if val_library is not None:
+        metadata["validation"] = score(net, val_library)
+        log(json.dumps(metadata["validation"]))
+    save_gravity(net, out / "gravity.pt", metadata)
+    (out / "history.json").write_text(json.dumps(history))
+    return net
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", nargs="+", required=True)
+    ap.add_argument("--val", nargs="*", default=[])
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--cache", default=None)
+    ap.add_argument("--steps", type=int, default=GravityTrainConfig.steps)
+    ap.add_argument("--minutes", type=float, default=None)
+    ap.add_argument("--batch-size", type=int, default=GravityTrainConfig.batch_size)
+    ap.add_argument("--lr", type=float, default=GravityTrainConfig.lr)
+    ap.add_argument("--channels", type=int, default=GravityConfig.channels)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--resume", action="store_true")
+    a = ap.parse_args(argv)
+    torch.set_num_threads(a.threads)
+    cache = Path(a.cache) if a.cache else None
+    lib = build_library([Path(p) for p in a.data], cache_dir=cache)
+    val = build_library([Path(p) for p in a.val], cache_dir=cache) if a.val else None
+    cfg = GravityTrainConfig(steps=a.steps, batch_size=a.batch_size, lr=a.lr, minutes=a.minutes, seed=a.seed)
+    train(lib, Path(a.out), cfg, GravityConfig(channels=a.channels), resume=a.resume, val_library=val,
+          log=lambda s: print(s, flush=True))
+
+
+if __name__ == "__main__":
+    main()
