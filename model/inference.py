@@ -27,15 +27,15 @@ from typing import Callable
 import numpy as np
 import torch
 
-from model.keypoints import Keypoints2D
-
 from . import camera as C
 from . import checkpoint as CK
 from . import skeleton as S
 from .errors import InputError
+from .gravity import DEFAULT_GRAVITY_WEIGHTS, GravityEstimate, GravityNet, estimate_gravity, load_gravity
+from .keypoints import Keypoints2D
 from .kinematics import expand_rotations
 from .library import MODEL_FPS
-from .motion import Motion
+from .motion import Motion, transform_motion
 from .quaternion import np_qcontinuous
 from .network import MotioNet, receptive_field
 from .refine import RefineConfig, RefinedMotion, refine_to_keypoints
@@ -96,11 +96,16 @@ class Predictor:
 
     def __init__(self, net: MotioNet, source: str = "", metadata: dict | None = None,
                  backend: str | None = None, flip_average: bool = True,
-                 refine: RefineConfig | None = RefineConfig()):
+                 refine: RefineConfig | None = RefineConfig(), gravity: GravityNet | None = None):
         """backend: "torch", "onnx" or "auto"; None reads $MOTIONET_BACKEND (default "torch").
         flip_average: also run the mirrored clip and average (see `predict_normalised`).
-        refine: fit the outputs to the input 2D (`model.refine`); None = network outputs only."""
+        refine: fit the outputs to the input 2D (`model.refine`); None = network outputs only.
+        gravity: a `model.gravity` network; `predict` then estimates each clip's world up
+        (`last_gravity`), which world alignment uses when the feet give no floor."""
         self.net = net.eval()
+        self.gravity = gravity
+        self.rectify = True  # run the network in a virtual camera that looks at the performer
+        self.last_gravity: GravityEstimate | None = None  # the latest clip's, camera frame
         self.flip_average = flip_average
         self.refine = refine
         self.last_refinement: RefinedMotion | None = None  # what the latest clip's fit did
@@ -211,7 +216,11 @@ class Predictor:
     def predict(self, kp: Keypoints2D, focal_px: float | None = None, height_m: float = DEFAULT_HEIGHT_M,
                 progress: Callable[[int, int], None] | None = None) -> Motion:
         """Camera-frame Motion (X right, Y up, Z toward the viewer; metres, stature `height_m`)
-        at the keypoints' frame rate, one frame per input frame."""
+        at the keypoints' frame rate, one frame per input frame.
+
+        The network runs in a virtual camera turned to look straight at the performer
+        (`camera.rectify_to_subject`), as in training, and the result is turned back into the
+        real camera: an off-centre performer is then not tilted by the angle of its ray."""
         if kp.num_frames == 0:
             raise InputError("no frames to process", kp.source or None)
         pts = np.asarray(kp.points, dtype=np.float64)
@@ -246,6 +255,8 @@ class Predictor:
         present_m = resample_positions((conf > 0).astype(np.float64), kp.fps, MODEL_FPS) > 0.999
         conf_m = conf_m * present_m
         uv_m = uv_m * present_m[..., None]
+        self.last_gravity = None if self.gravity is None else estimate_gravity(self.gravity, uv_m, conf_m)
+        uv_m, turn = C.rectify_to_subject(uv_m, conf_m) if self.rectify else (uv_m, np.eye(3))
         bones_u, quats, depth, contacts = self.predict_normalised(uv_m, conf_m, progress)
 
         from .preprocess import fill_missing_root
@@ -255,7 +266,7 @@ class Predictor:
         scale = height_m / S.stature(bones_u)  # metres per skeleton unit
         n_out = kp.num_frames
         rot17 = expand_rotations(torch.tensor(quats)).numpy()
-        return Motion(
+        virtual = Motion(
             bones=bones_u * scale,
             rotations=resample_quaternions(rot17, MODEL_FPS, n_out, kp.fps),
             root_positions=resample_to_times(root * scale, MODEL_FPS, n_out, kp.fps),
@@ -263,15 +274,24 @@ class Predictor:
             fps=float(kp.fps),
             root_depth=resample_to_times(depth, MODEL_FPS, n_out, kp.fps),
         )
+        if np.allclose(turn, np.eye(3)):
+            return virtual
+        from scipy.spatial.transform import Rotation
+
+        return transform_motion(virtual, Rotation.from_matrix(turn), np.zeros(3))
 
 
-def load_predictor(weights: Path | None = None, backend: str | None = None, refine: bool = True) -> Predictor:
+def load_predictor(weights: Path | None = None, backend: str | None = None, refine: bool = True,
+                   gravity_weights: Path | None = None) -> Predictor:
     """Load shipped weights (default) or any motionet checkpoint/weights file; `backend` as
-    for `Predictor`; refine=False: network outputs only (no `model.refine` fit)."""
+    for `Predictor`; refine=False: network outputs only (no `model.refine` fit).
+    gravity_weights: a `model.gravity` network (default: the shipped one, when installed)."""
     path = Path(weights) if weights is not None else DEFAULT_WEIGHTS
     if weights is None and not path.exists():
         raise InputError("the default weights are missing from this installation (weights/); pass --weights", path)
     obj = CK.load_dict(path)
     net = CK.network_from_dict(obj, path)
+    g_path = DEFAULT_GRAVITY_WEIGHTS if gravity_weights is None else Path(gravity_weights)
+    gravity = load_gravity(g_path) if (gravity_weights is not None or g_path.exists()) else None
     return Predictor(net, source=str(path), metadata=obj.get("metadata", {}), backend=backend,
-                     refine=RefineConfig() if refine else None)
+                     refine=RefineConfig() if refine else None, gravity=gravity)

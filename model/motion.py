@@ -68,3 +68,20 @@ class Motion:
     def with_(self, **changes) -> "Motion":
         """A copy with some fields replaced."""
         return replace(self, **changes)
+
+
+def transform_motion(motion: Motion, rotation, translation: np.ndarray) -> Motion:
+    """Apply the rigid transform `p -> R p + t` to a Motion (`rotation`: a scipy Rotation):
+    the root rotation is pre-multiplied by R and root positions `(T, 3)` are transformed;
+    local joint rotations, bones and contacts are unchanged, so every FK joint position moves
+    rigidly. Used to leave a virtual camera (inference) and to enter the world frame."""
+    from . import quaternion as Q
+
+    rotations = np.array(motion.rotations, dtype=np.float64, copy=True)
+    T = motion.num_frames
+    if T:
+        root = rotation * Q.to_scipy(rotations[:, 0])
+        rotations[:, 0] = Q.from_scipy(root, (T,))
+    roots = np.asarray(motion.root_positions, dtype=np.float64)
+    roots = roots @ rotation.as_matrix().T + np.asarray(translation, dtype=np.float64)
+    return motion.with_(rotations=rotations, root_positions=roots)

@@ -472,7 +472,7 @@ def estimate_motion(
         motion, alignment = world.camera_space(motion)
         ground_y = None  # no floor in camera space: each pin keeps its own mean height
     else:
-        motion, alignment = world.to_world(motion)
+        motion, alignment = world.to_world(motion, gravity=getattr(predictor, "last_gravity", None))
         ground_y = world.standing_ankle_height(motion.bones)
     ik_report = None
     if options.foot_ik:
@@ -527,6 +527,7 @@ def write_outputs(
     keypoints: Keypoints2D | None = None,
     keypoints_dir: Path | None = None,
     keypoints_stem: str | None = None,
+    world_alignment: WorldAlignment | None = None,
 ) -> tuple[Path, ...]:
     """Export `motion` to every output (and the keypoints as OpenPose JSON), all or nothing.
 
@@ -545,7 +546,8 @@ def write_outputs(
             target.parent.mkdir(parents=True, exist_ok=True)
             stage = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent))
             staging.append(stage)
-            export_motion(motion, stage / target.name, units=units)
+            export_motion(motion, stage / target.name, units=units,
+                          world=None if world_alignment is None else world_alignment.to_dict())
             written = sorted(stage.iterdir(), key=lambda p: (p.name != target.name, p.name))
             moves.extend((p, target.parent / p.name) for p in written)
         if keypoints is not None and keypoints_dir is not None:
@@ -633,7 +635,8 @@ def run_video(
     motion, report, net_s, post_s = estimate_motion(kp, predictor, options, reporter)
 
     t2 = time.perf_counter()
-    outputs = write_outputs(motion, job.outputs, options.units, kp, job.keypoints_dir, job.input.stem)
+    outputs = write_outputs(motion, job.outputs, options.units, kp, job.keypoints_dir, job.input.stem,
+                            world_alignment=report.world_alignment)
     outputs += write_views(job, motion, kp, report, reporter, video=job.input)
     t3 = time.perf_counter()
 
@@ -680,7 +683,7 @@ def run_keypoints(
     motion, report, net_s, post_s = estimate_motion(kp, predictor, options, reporter)
 
     t2 = time.perf_counter()
-    outputs = write_outputs(motion, job.outputs, options.units)
+    outputs = write_outputs(motion, job.outputs, options.units, world_alignment=report.world_alignment)
     outputs += write_views(job, motion, kp, report, reporter)
     t3 = time.perf_counter()
     return PipelineResult(

@@ -12,9 +12,10 @@ from .pipeline import PipelineResult
 
 # model.postprocess.world.GroundMethod -> words
 _GROUND_METHODS = {
-    "plane": "floor fitted to the foot contacts",
-    "line": "floor fitted to a line of foot contacts",
-    "camera_up": "too few foot contacts: floor level with the camera",
+    "plane": "up from the floor fitted to the foot contacts",
+    "line": "up from a line of foot contacts and the estimated gravity",
+    "gravity": "up from the estimated gravity",
+    "camera_up": "[yellow]no gravity estimate and too few foot contacts: up is the camera's up axis[/]",
 }
 
 
@@ -65,6 +66,13 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
         method = getattr(r.world_alignment, "ground_method", None)
         how = _GROUND_METHODS.get(method, method)
         rows.append(("space", "world, floor at y = 0" + (f" ({how})" if how else "")))
+        gravity = getattr(r.world_alignment, "gravity", None)
+        if gravity is not None:
+            line = f"pitch {gravity.pitch_deg:+.1f}° (+ looks down), roll {gravity.roll_deg:+.1f}°"
+            agree = getattr(r.world_alignment, "floor_gravity_angle_deg", float("nan"))
+            if agree == agree:  # not NaN: a floor was fitted too
+                line += f"; floor plane {agree:.1f}° from it"
+            rows.append(("camera (estimated)", line))
     else:
         rows.append(("space", "camera (--camera-space)"))
     if r.reprojection is not None:

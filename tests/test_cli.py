@@ -382,11 +382,11 @@ def test_interrupt_during_export_leaves_no_output(tmp_path, capsys, predictor, m
     real = export.export_motion
     calls = []
 
-    def export_then_interrupt(motion, path, units="cm"):
+    def export_then_interrupt(motion, path, units="cm", **kwargs):
         calls.append(Path(path))
         if len(calls) == 3:
             raise KeyboardInterrupt
-        return real(motion, path, units=units)
+        return real(motion, path, units=units, **kwargs)
 
     monkeypatch.setattr(export, "export_motion", export_then_interrupt)
     clip = write_fake_video(tmp_path / "clip.mp4", 5)

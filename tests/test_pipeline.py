@@ -204,10 +204,10 @@ def test_write_outputs_is_all_or_nothing(tmp_path, monkeypatch):
 
     real = export.export_motion
 
-    def fail_on_glb(motion, path, units="cm"):
+    def fail_on_glb(motion, path, units="cm", **kwargs):
         if Path(path).suffix == ".glb":
             raise OSError("disk full")
-        return real(motion, path, units=units)
+        return real(motion, path, units=units, **kwargs)
 
     monkeypatch.setattr(export, "export_motion", fail_on_glb)
     with pytest.raises(OSError, match="disk full"):

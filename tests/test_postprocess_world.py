@@ -160,3 +160,51 @@ def test_fit_ground_line_and_cluster():
     assert fit.method == "camera_up"
     np.testing.assert_array_equal(fit.normal, cam_up)
     assert fit.ankle_height == pytest.approx(np.mean(cluster[:, 1]))
+
+
+# ---------------------------------------------------------------- with a gravity estimate
+
+
+def _gravity_from(rot: Rotation, tilt_deg: float = 0.0):
+    """The gravity estimate of a camera `rot` (world -> camera), optionally wrong by `tilt_deg`
+    about the camera's X axis."""
+    from model.gravity import GravityEstimate
+
+    up = rot.apply([0.0, 1.0, 0.0])
+    return GravityEstimate.from_up(Rotation.from_rotvec([np.deg2rad(tilt_deg), 0, 0]).apply(up))
+
+
+def test_no_contacts_uses_the_gravity_estimate_not_the_camera_axis():
+    """A one-legged stance the contact head misses: world up comes from gravity, exactly."""
+    world = world_walk(T=60)
+    cam = to_camera(world.with_(contacts=np.zeros((60, 2))))
+    out, align = to_world(cam, gravity=_gravity_from(CAM_ROT))
+    assert align.ground_method == "gravity" and align.gravity is not None
+    np.testing.assert_allclose(out.positions(), world.positions(), atol=1e-6)
+    d = align.to_dict()
+    assert d["up_from"] == "gravity" and d["floor_gravity_angle_deg"] is None
+    # The camera of CAM_ROT looks down 17 degrees (pitch) with a 6 degree roll.
+    assert d["gravity"]["pitch_deg"] == pytest.approx(17.0 * np.cos(np.deg2rad(6.0)), abs=0.6)
+
+
+def test_floor_that_agrees_with_gravity_is_used():
+    world = world_walk()
+    cam = to_camera(world)
+    out, align = to_world(cam, gravity=_gravity_from(CAM_ROT, tilt_deg=4.0))
+    assert align.ground_method == "plane"
+    assert align.floor_gravity_angle_deg == pytest.approx(4.0, abs=0.1)
+    np.testing.assert_allclose(out.positions(), world.positions(), atol=1e-6)
+
+
+def test_floor_that_disagrees_with_gravity_loses_but_keeps_its_level():
+    """A floor fitted 15 degrees away from gravity: gravity sets up, the contacts still set the
+    floor's height, so the contact ankles stand at the standing ankle height on average."""
+    world = world_walk()
+    cam = to_camera(world)
+    wrong = _gravity_from(CAM_ROT, tilt_deg=15.0)
+    out, align = to_world(cam, gravity=wrong)
+    assert align.ground_method == "gravity"
+    assert align.floor_gravity_angle_deg == pytest.approx(15.0, abs=0.1)
+    np.testing.assert_allclose(align.ground_normal, wrong.up, atol=1e-12)
+    ankles = out.positions()[:, list(S.FEET), 1][world.contacts > 0.5]
+    assert np.median(ankles) == pytest.approx(ANKLE_H, abs=1e-6)

@@ -132,8 +132,8 @@ import sys, time
 from motionet_cli import app as A
 import motionet_cli.export as E
 real = E.export_motion
-def slow_export(motion, path, units="cm"):
-    real(motion, path, units=units)          # the file is complete in the staging folder ...
+def slow_export(motion, path, units="cm", **kwargs):
+    real(motion, path, units=units, **kwargs)          # the file is complete in the staging folder ...
     sys.stderr.write("READY\\n"); sys.stderr.flush()
     time.sleep(60)                           # ... and the kill comes before the rename
 E.export_motion = slow_export

@@ -17,10 +17,15 @@ from scipy.spatial.transform import Rotation
 
 from .. import quaternion as Q
 from .. import skeleton as S
-from ..motion import Motion
+from ..gravity import GravityEstimate, angle_deg
+from ..motion import Motion, transform_motion
 from .foot_ik import rotations_between
 
-GroundMethod = Literal["plane", "line", "camera_up", "identity"]
+GroundMethod = Literal["plane", "line", "gravity", "camera_up", "identity"]
+# A floor plane fitted to predicted ankles is trusted over the gravity estimate only while the
+# two agree this well: beyond it, one of them is wrong and the fit from a few noisy contacts
+# (a one-legged stance, a short clip) is the likelier culprit. Chosen a priori, not tuned.
+FLOOR_GRAVITY_AGREEMENT_DEG = 10.0
 
 _HEAD = S.JOINT_INDEX["head"]
 _FEET = list(S.FEET)
@@ -35,7 +40,8 @@ class GroundFit:
     inliers: `(N,)` bool, which input points defined the fit.
     method: "plane" (points spread in 2D: normal from a plane fit), "line" (spread along one
         direction only: the normal is the camera up made perpendicular to that direction) or
-        "camera_up" (too few or clustered points: the camera's up axis).
+        "camera_up" (too few or clustered points: the camera's up axis, or the estimated
+        gravity when the caller passes that as `camera_up`).
     """
 
     normal: np.ndarray
@@ -51,8 +57,13 @@ class WorldAlignment:
     rotation: `(4,)` unit quaternion (w, x, y, z) camera -> world.
     translation: `(3,)` metres.
     ground_normal: `(3,)` fitted floor normal in the camera frame (maps to +Y).
-    ground_method: how the normal was found (see `GroundFit`).
+    ground_method: how the normal was found: "plane" / "line" (fitted to the foot contacts,
+        see `GroundFit`), "gravity" (the clip's estimated gravity, `model.gravity`), "camera_up"
+        (no gravity estimate and too few contacts: the camera's up axis) or "identity".
     contact_frames_used: number of (frame, foot) ankle samples that defined the floor.
+    gravity: the clip's gravity estimate in the camera frame, when there was one.
+    floor_gravity_angle_deg: angle between the contact floor's normal and the gravity estimate
+        (NaN when either is missing).
     """
 
     rotation: np.ndarray
@@ -60,6 +71,8 @@ class WorldAlignment:
     ground_normal: np.ndarray
     ground_method: GroundMethod
     contact_frames_used: int
+    gravity: GravityEstimate | None = None
+    floor_gravity_angle_deg: float = float("nan")
 
     @staticmethod
     def identity() -> "WorldAlignment":
@@ -69,6 +82,21 @@ class WorldAlignment:
             ground_normal=np.array([0.0, 1.0, 0.0]), ground_method="identity",
             contact_frames_used=0,
         )
+
+    def to_dict(self) -> dict:
+        """JSON-ready description (for the NPZ summary and `--json` reports)."""
+        return {
+            "up_from": self.ground_method,
+            "ground_normal_camera": [round(float(x), 6) for x in self.ground_normal],
+            "contact_samples_used": int(self.contact_frames_used),
+            "gravity": None if self.gravity is None else {
+                k: (round(v, 4) if isinstance(v, float) else [round(x, 6) for x in v])
+                for k, v in self.gravity.to_dict().items()},
+            "floor_gravity_angle_deg": (None if not np.isfinite(self.floor_gravity_angle_deg)
+                                        else round(float(self.floor_gravity_angle_deg), 3)),
+            "rotation_wxyz": [round(float(x), 8) for x in self.rotation],
+            "translation_m": [round(float(x), 6) for x in self.translation],
+        }
 
     def matrix(self) -> np.ndarray:
         """`(3, 3)` rotation matrix R."""
@@ -165,31 +193,21 @@ def _forward_yaw(root_rotation: Rotation) -> Rotation:
     return Rotation.from_rotvec([0.0, -heading, 0.0])
 
 
-def transform_motion(motion: Motion, rotation: Rotation, translation: np.ndarray) -> Motion:
-    """Apply the rigid transform `p -> R p + t` to a Motion: the root rotation is
-    pre-multiplied by R and root positions `(T, 3)` are transformed; local joint rotations,
-    bones and contacts are unchanged, so every FK joint position moves rigidly."""
-    rotations = np.array(motion.rotations, dtype=np.float64, copy=True)
-    T = motion.num_frames
-    if T:
-        root = rotation * Q.to_scipy(rotations[:, 0])
-        rotations[:, 0] = Q.from_scipy(root, (T,))
-    roots = np.asarray(motion.root_positions, dtype=np.float64)
-    roots = roots @ rotation.as_matrix().T + translation
-    return motion.with_(rotations=rotations, root_positions=roots)
-
-
 def to_world(
     motion: Motion,
     camera_up: np.ndarray | None = None,
     contact_threshold: float = 0.5,
     min_extent_m: float = 0.3,
+    gravity: GravityEstimate | None = None,
 ) -> tuple[Motion, WorldAlignment]:
     """Camera-frame Motion -> Y-up world Motion and the transform applied.
 
-    (a) The floor normal is fitted to the ankle positions while `contacts > contact_threshold`
-        (see `fit_ground`; falls back to `camera_up (3,)`, default camera +Y); it becomes +Y,
-        which removes camera pitch and roll.
+    (a) World up. With a `gravity` estimate (the usual case, `model.gravity`): the floor plane
+        fitted to the ankles in contact (`fit_ground`) when it agrees with gravity within
+        FLOOR_GRAVITY_AGREEMENT_DEG, the contact line turned about itself to gravity when the
+        contacts lie along a line, and gravity itself otherwise. Without one: the floor fit,
+        falling back to `camera_up (3,)` (default camera +Y). World up becomes +Y, which removes
+        camera pitch and roll; `WorldAlignment.ground_method` says which evidence was used.
     (b) Y = 0 lies `skeleton.ANKLE_HEIGHT_FRACTION * stature` below the mean contact ankle
         height (the ankle centre sits above the sole). With no contacts at all, the ankle level
         is the 10th percentile over frames of the lower ankle.
@@ -199,6 +217,8 @@ def to_world(
     up = np.array([0.0, 1.0, 0.0]) if camera_up is None else np.asarray(camera_up, dtype=np.float64)
     if up.shape != (3,) or not np.all(np.isfinite(up)) or np.linalg.norm(up) < 1e-9:
         raise ValueError(f"camera_up must be a finite non-zero 3-vector, got {camera_up!r}")
+    if gravity is not None:
+        up = np.asarray(gravity.up, dtype=np.float64)
     up = up / np.linalg.norm(up)
     T = motion.num_frames
     if T == 0:
@@ -209,9 +229,14 @@ def to_world(
     contact = np.asarray(motion.contacts) > contact_threshold  # (T, 2)
     hint = np.mean(pos[:, _HEAD] - ankles.mean(axis=1), axis=0)
     fit = fit_ground(ankles[contact], up, up_hint=hint, min_extent_m=min_extent_m)
-    normal = fit.normal
+    normal, method = fit.normal, fit.method
     ankle_level = fit.ankle_height
     used = int(fit.inliers.sum())
+    agreement = float(angle_deg(normal, up)) if gravity is not None and method == "plane" else float("nan")
+    if gravity is not None and (method == "camera_up" or agreement > FLOOR_GRAVITY_AGREEMENT_DEG):
+        normal, method = up, "gravity"
+        if used:  # the contacts still say where the floor is, along gravity
+            ankle_level = float(np.median(ankles[contact][fit.inliers] @ normal))
     if used == 0:
         ankle_level = float(np.percentile((ankles @ normal).min(axis=1), 10.0))
     floor = ankle_level - standing_ankle_height(motion.bones)
@@ -225,7 +250,8 @@ def to_world(
     out = transform_motion(motion, rot, translation)
     align = WorldAlignment(
         rotation=Q.from_scipy(Rotation.concatenate([rot]), ()), translation=translation,
-        ground_normal=normal, ground_method=fit.method, contact_frames_used=used,
+        ground_normal=normal, ground_method=method, contact_frames_used=used,
+        gravity=gravity, floor_gravity_angle_deg=agreement,
     )
     return out, align
 

@@ -28,10 +28,11 @@ __all__ = [
 ]
 
 
-def export_motion(motion: Motion, path: str | Path, units: str = "cm") -> Path:
+def export_motion(motion: Motion, path: str | Path, units: str = "cm", world: dict | None = None) -> Path:
     """Write `motion` to `path` in the format its suffix names (case-insensitive); returns the path.
 
     units applies to BVH only ("cm" or "m"); GLB and NPZ are always metres.
+    world: how the world frame was found (`WorldAlignment.to_dict()`), kept in the NPZ's JSON.
     Raises InputError for an unsupported suffix or units, or a missing output folder.
     """
     path = Path(path)
@@ -51,5 +52,5 @@ def export_motion(motion: Motion, path: str | Path, units: str = "cm") -> Path:
     elif suffix == ".glb":
         write_glb(motion, path)
     else:
-        write_npz(motion, path)
+        write_npz(motion, path, world=world)
     return path

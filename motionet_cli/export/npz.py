@@ -67,14 +67,20 @@ def summary_path(path: str | Path) -> Path:
     return Path(path).with_suffix(".json")
 
 
-def write_npz(motion: Motion, path: str | Path, extra: Mapping[str, np.ndarray] | None = None) -> None:
+def write_npz(motion: Motion, path: str | Path, extra: Mapping[str, np.ndarray] | None = None,
+              world: dict | None = None) -> None:
     """Write `motion` as an NPZ at `path` and its summary at `<stem>.json` (both atomically).
 
     extra: more arrays to store (names must not clash with the standard ones).
+    world: how the world frame was found (`WorldAlignment.to_dict()`): stored under "world" in
+        the JSON, and its gravity estimate as the array `gravity_up_camera (3,)`.
     Raises ValueError for a Motion with NaN/Inf or a bad extra array (nothing is written).
     """
     path = Path(path)
     motion.check_finite()
+    extra = dict(extra or {})
+    if world is not None and world.get("gravity"):
+        extra["gravity_up_camera"] = np.asarray(world["gravity"]["up"], dtype=np.float64)
     arrays = motion_arrays(motion, extra)
     with atomic_path(path) as tmp:
         with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
@@ -84,4 +90,7 @@ def write_npz(motion: Motion, path: str | Path, extra: Mapping[str, np.ndarray] 
                 info.external_attr = 0o644 << 16
                 with zf.open(info, "w", force_zip64=True) as member:
                     np.lib.format.write_array(member, value, allow_pickle=False)
-    write_text_atomic(summary_path(path), json.dumps(motion_summary(motion), indent=2) + "\n")
+    summary = motion_summary(motion)
+    if world is not None:
+        summary["world"] = world
+    write_text_atomic(summary_path(path), json.dumps(summary, indent=2) + "\n")
