@@ -6,10 +6,16 @@ Metrics (frame-weighted over clips):
 - pmpjpe_mm: the same after per-frame Procrustes alignment (rotation, scale, translation);
 - bone_error_mm: mean absolute bone-length error after that rescale;
 - contact_accuracy: predicted foot contact (p > 0.5) against the mocap labels;
+- contact_f1_right / contact_f1_left: F1 of the same (accuracy flatters a head that predicts
+  the majority class; F1 does not);
 - foot_skating_mm: predicted ankle motion per frame (camera frame, at 30 fps) while the mocap
   foot is in contact; `true_foot_skating_mm` is the same for the mocap itself;
 - rotation_velocity_w1_deg: 1-D Wasserstein distance between predicted and mocap per-joint
   angular speeds (degrees/frame), averaged over the 11 rotated non-root joints.
+
+With `world=True` the report also has the world-frame metrics of `model.world_eval` (torso
+lean, gravity-aligned MPJPE, camera pitch/roll, contact F1 and floor error after the whole
+`motionet video` path), on the widened cameras.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ from . import skeleton as S
 from .inference import Predictor
 from .library import MotionLibrary
 from .sampler import Batch, Sampler, SamplerConfig
+from .world_eval import WorldMetrics, evaluate_world, f1
 
 _FEET = list(S.FEET)
 
@@ -36,6 +43,8 @@ class Metrics:
     pmpjpe_mm: float
     bone_error_mm: float
     contact_accuracy: float
+    contact_f1_right: float
+    contact_f1_left: float
     foot_skating_mm: float
     true_foot_skating_mm: float
     rotation_velocity_w1_deg: float
@@ -49,6 +58,8 @@ class EvaluationReport:
     refined: bool  # the predictor fitted its output to the 2D (model.refine)
     clean: Metrics
     noisy: Metrics
+    world_clean: WorldMetrics | None = None
+    world_noisy: WorldMetrics | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -102,7 +113,7 @@ def _clip_metrics(batch: Batch, predictor: Predictor) -> dict[str, np.ndarray | 
     true_speed = angular_speed_deg(batch.quats[0].numpy().astype(np.float64)[:, rot_idx])
     return {
         "mpjpe": err, "pmpjpe": perr, "bone": bone_err,
-        "contact": ((contacts > 0.5) == truth).mean(axis=1),
+        "contact": ((contacts > 0.5) == truth).mean(axis=1), "said": contacts > 0.5, "truth": truth,
         "skate": skate, "true_skate": true_skate, "pred_speed": pred_speed, "true_speed": true_speed,
     }
 
@@ -113,11 +124,14 @@ def _combine(parts: list[dict]) -> Metrics:
     pred_speed, true_speed = cat("pred_speed"), cat("true_speed")
     w1 = np.mean([wasserstein_distance(pred_speed[:, j], true_speed[:, j]) for j in range(pred_speed.shape[1])])
     skate, true_skate = cat("skate"), cat("true_skate")
+    said, truth = cat("said"), cat("truth")
     return Metrics(
         mpjpe_mm=float(cat("mpjpe").mean()),
         pmpjpe_mm=float(cat("pmpjpe").mean()),
         bone_error_mm=float(np.average([p["bone"] for p in parts], weights=frames)),
         contact_accuracy=float(cat("contact").mean()),
+        contact_f1_right=f1(said[:, 0], truth[:, 0]),
+        contact_f1_left=f1(said[:, 1], truth[:, 1]),
         foot_skating_mm=float(skate.mean()) if skate.size else float("nan"),
         true_foot_skating_mm=float(true_skate.mean()) if true_skate.size else float("nan"),
         rotation_velocity_w1_deg=float(w1),
@@ -125,12 +139,13 @@ def _combine(parts: list[dict]) -> Metrics:
 
 
 def evaluate(library: MotionLibrary, predictor: Predictor, seed: int = 2020,
-             progress: Callable[[int, int], None] | None = None) -> EvaluationReport:
+             progress: Callable[[int, int], None] | None = None, world: bool = False) -> EvaluationReport:
     """Evaluate `predictor` on every clip of `library`, clean and with simulated detector noise.
-    The cameras (and the noise) are fixed by `seed`, so runs are comparable."""
+    The cameras (and the noise) are fixed by `seed`, so runs are comparable. world: also the
+    world-frame metrics (`model.world_eval`, about as long again)."""
     cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0)
     results = {}
-    total = 2 * len(library.clips)
+    total = (4 if world else 2) * len(library.clips)
     done = 0
     for clean in (True, False):
         sampler = Sampler(library, cfg, seed=seed)  # same cameras for clean and noisy
@@ -141,9 +156,17 @@ def evaluate(library: MotionLibrary, predictor: Predictor, seed: int = 2020,
             if progress:
                 progress(done, total)
         results[clean] = _combine(parts)
+    worlds: dict[bool, WorldMetrics] = {}
+    if world:
+        for clean in (True, False):
+            offset = done
+            worlds[clean] = evaluate_world(library, predictor, clean=clean, seed=seed,
+                                           progress=(lambda d, _t: progress(offset + d, total)) if progress else None)
+            done += len(library.clips)
     return EvaluationReport(
         clips=len(library.clips), frames=library.num_frames, weights=predictor.source,
         refined=predictor.refine is not None,
         clean=results[True], noisy=results[False],
+        world_clean=worlds.get(True), world_noisy=worlds.get(False),
     )
 

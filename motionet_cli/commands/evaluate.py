@@ -29,10 +29,38 @@ ROWS = (
     ("P-MPJPE (mm)", "pmpjpe_mm", "{:.1f}"),
     ("bone length error (mm)", "bone_error_mm", "{:.1f}"),
     ("foot contact accuracy", "contact_accuracy", "{:.3f}"),
+    ("foot contact F1 right / left", ("contact_f1_right", "contact_f1_left"), "{:.3f}"),
     ("foot skating in contact (mm/frame)", "foot_skating_mm", "{:.1f}"),
     ("  mocap's own (mm/frame)", "true_foot_skating_mm", "{:.1f}"),
     ("rotation velocity W1 (deg/frame)", "rotation_velocity_w1_deg", "{:.2f}"),
 )
+WORLD_ROWS = (
+    ("torso lean error (deg)", "torso_lean_error_deg", "{:.1f}"),
+    ("gravity-aligned MPJPE (mm)", "gravity_mpjpe_mm", "{:.1f}"),
+    ("P-MPJPE, same run (mm)", "pmpjpe_mm", "{:.1f}"),
+    ("world up error, mean / median (deg)", ("up_error_deg", "up_error_median_deg"), "{:.1f}"),
+    ("camera pitch / roll error, median (deg)", ("pitch_error_median_deg", "roll_error_median_deg"), "{:.1f}"),
+    ("foot contact F1 right / left", ("contact_f1_right", "contact_f1_left"), "{:.3f}"),
+    ("floor error in contact (mm)", "floor_error_mm", "{:.1f}"),
+)
+
+
+def _table(title: str, rows, clean, noisy):
+    """A rich table of `rows` (label, key or keys, format) for the clean and noisy metrics."""
+    from rich.table import Table
+
+    table = Table(title=title)
+    table.add_column("metric")
+    table.add_column("clean 2D", justify="right")
+    table.add_column("detector noise", justify="right")
+    for label, key, fmt in rows:
+        table.add_row(label, _cell(clean, key, fmt), _cell(noisy, key, fmt))
+    return table
+
+
+def _cell(metrics, key, fmt: str) -> str:
+    keys = key if isinstance(key, tuple) else (key,)
+    return " / ".join(fmt.format(getattr(metrics, k)) for k in keys)
 
 
 def register(app: typer.Typer) -> None:
@@ -45,6 +73,7 @@ def register(app: typer.Typer) -> None:
         seed: Annotated[int, typer.Option(help="Seed of the fixed cameras and noise.")] = 2020,
         fps: Annotated[float | None, typer.Option(help="Frame rate of AMC files when no manifest.csv gives it.", show_default=False)] = None,
         cache: Annotated[Path | None, typer.Option(metavar="DIR", help="Cache of parsed clips.", show_default=False)] = None,
+        world: Annotated[bool, typer.Option("--world/--no-world", help="Also the world-frame metrics (torso lean, gravity-aligned MPJPE, camera pitch/roll, contact F1, floor) through the whole video path on widened cameras; about doubles the time.")] = True,
         threads: ThreadsOpt = None,
         quiet: QuietOpt = False,
         debug: DebugOpt = False,
@@ -52,7 +81,6 @@ def register(app: typer.Typer) -> None:
         """Report MPJPE, P-MPJPE, bone, contact, skating and rotation-velocity errors on held-out mocap."""
         import torch
         from rich.console import Console
-        from rich.table import Table
 
         from model.evaluate import evaluate as run_evaluation
         from model.inference import load_predictor
@@ -75,16 +103,15 @@ def register(app: typer.Typer) -> None:
         from rich.progress import Progress
 
         with Progress(console=console, disable=quiet or as_json or not console.is_terminal, transient=True) as progress:
-            task = progress.add_task("evaluating", total=2 * len(library.clips))
-            report = run_evaluation(library, predictor, seed=seed, progress=lambda d, t: progress.update(task, completed=d))
+            task = progress.add_task("evaluating", total=(4 if world else 2) * len(library.clips))
+            report = run_evaluation(library, predictor, seed=seed, world=world,
+                                    progress=lambda d, t: progress.update(task, completed=d))
         if as_json:
             typer.echo(json.dumps(report.to_dict(), indent=None, sort_keys=True))
             return
         fit = "with the 2D fit" if report.refined else "network only (--no-refine)"
-        table = Table(title=f"{report.clips} clips, {report.frames} frames at 30 fps, {fit} — {report.weights}")
-        table.add_column("metric")
-        table.add_column("clean 2D", justify="right")
-        table.add_column("detector noise", justify="right")
-        for label, key, fmt in ROWS:
-            table.add_row(label, fmt.format(getattr(report.clean, key)), fmt.format(getattr(report.noisy, key)))
-        Console().print(table)
+        title = f"{report.clips} clips, {report.frames} frames at 30 fps, {fit} — {report.weights}"
+        Console().print(_table(title, ROWS, report.clean, report.noisy))
+        if report.world_clean is not None:
+            title = "world frame, as imported: widened cameras (pitch -20..60°, roll ±15°, off-centre), the whole video path"
+            Console().print(_table(title, WORLD_ROWS, report.world_clean, report.world_noisy))

@@ -1,0 +1,58 @@
+"""World-frame accuracy on held-out mocap seen by the widened cameras (`model.world_eval`):
+today's path against its parts, in one run, so the gain of each part shows.
+
+Variants (all with the shipped MotioNet weights and the 2D fit):
+- before: the network on the keypoints as the camera saw them, no gravity estimate (world up
+  from the foot contacts, else the camera's up axis) -- the behaviour before issue 18;
+- virtual camera: the network in a virtual camera that looks at the performer, no gravity;
+- virtual camera + gravity: what `motionet video` does now;
+- oracle gravity: the true world up (not available to users): the pose's own share of the error.
+
+    python bench/bench_world.py --val ../shared/data/mocap/val --cache cache/mocap \\
+        [--gravity weights/gravity_default.pt] [--max-clips N] [--noisy] --json bench/results/world.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from common import _cpu_model as cpu_name  # noqa: E402  (also puts the repository on sys.path)
+from model.gravity import load_gravity  # noqa: E402
+from model.inference import load_predictor  # noqa: E402
+from model.library import MotionLibrary, build_library  # noqa: E402
+from model.world_eval import evaluate_world  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--val", default="../shared/data/mocap/val")
+    ap.add_argument("--cache", default="cache/mocap")
+    ap.add_argument("--weights", default=None)
+    ap.add_argument("--gravity", default="weights/gravity_default.pt")
+    ap.add_argument("--max-clips", type=int, default=0)
+    ap.add_argument("--noisy", action="store_true", help="simulated detector noise instead of clean 2D")
+    ap.add_argument("--variants", default="before,virtual,virtual+gravity,oracle")
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args()
+    lib = build_library([Path(a.val)], cache_dir=Path(a.cache) if a.cache else None)
+    if a.max_clips:
+        lib = MotionLibrary(clips=tuple(lib.clips[: a.max_clips]))
+    results = {"cpu": cpu_name(), "clips": len(lib.clips), "frames": lib.num_frames, "clean": not a.noisy,
+               "gravity_weights": a.gravity, "variants": {}}
+    for name in a.variants.split(","):
+        pred = load_predictor(Path(a.weights) if a.weights else None, gravity_weights=None)
+        pred.gravity = load_gravity(Path(a.gravity)) if name == "virtual+gravity" else None
+        pred.rectify = name != "before"
+        t0 = time.perf_counter()
+        m = evaluate_world(lib, pred, clean=not a.noisy, oracle_gravity=name == "oracle")
+        results["variants"][name] = {**m.to_dict(), "seconds": round(time.perf_counter() - t0, 1)}
+        print(name, json.dumps(results["variants"][name]), flush=True)
+    if a.json:
+        Path(a.json).write_text(json.dumps(results, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,204 @@
+"""World-frame evaluation: what a user sees after import, not an aligned pose.
+
+Each held-out clip is seen by a seeded random camera of `camera.WIDE_CAMERAS` (pitch -20..60
+degrees, roll +-15, the performer anywhere in a 16:9 frame, focal errors), turned into pixels,
+and run through the same path as `motionet video`: `Predictor.predict` (virtual camera, network,
+2D fit, gravity estimate), `postprocess.world.to_world` and contact foot IK. The result is
+compared with the mocap in its own gravity-aligned world.
+
+Metrics (frame-weighted over clips unless said otherwise):
+- torso_lean_error_deg: angle between the predicted and the true torso direction (hip centre ->
+  shoulder centre) after one rotation about the vertical for the whole clip, so that only the
+  lean (and its direction) counts, not the heading;
+- gravity_mpjpe_mm: root-relative joint error after one rotation about the vertical and one
+  scale for the whole clip (tilt and lean count, unlike PA-MPJPE);
+- up_error_deg: angle between the world up the output used and the true one (per clip);
+  pitch_error_deg / roll_error_deg: the gravity estimate's errors (per clip, median);
+- contact_f1_right / contact_f1_left: F1 of the output's foot contacts (p > 0.5) against the
+  mocap labels (F1, not accuracy: a head that always says "contact" scores well on accuracy);
+- floor_error_mm: mean |predicted - true| ankle height above the floor over the frames where
+  the mocap foot is in contact (a floating or sinking foot scores its height);
+- pmpjpe_mm: per-frame Procrustes error of the same run, for reference.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Callable
+
+import numpy as np
+
+from . import camera as C
+from . import kinematics as K
+from . import skeleton as S
+from .keypoints import Keypoints2D
+from .library import MODEL_FPS, MotionLibrary
+from .sampler import Batch, Sampler, SamplerConfig
+
+_FEET = list(S.FEET)
+_HIPS = [S.JOINT_INDEX["right_hip"], S.JOINT_INDEX["left_hip"]]
+_SHOULDERS = [S.JOINT_INDEX["right_shoulder"], S.JOINT_INDEX["left_shoulder"]]
+IMAGE_SIZE = (1920, 1080)  # the evaluation camera's frame; focal = its diagonal (the default)
+
+
+@dataclass(frozen=True)
+class WorldMetrics:
+    clips: int
+    frames: int
+    torso_lean_error_deg: float
+    gravity_mpjpe_mm: float
+    pmpjpe_mm: float
+    up_error_deg: float  # mean over clips
+    up_error_median_deg: float
+    pitch_error_median_deg: float  # of the gravity estimate; NaN without one
+    roll_error_median_deg: float
+    contact_f1_right: float
+    contact_f1_left: float
+    floor_error_mm: float
+    up_from: dict  # how often each kind of evidence set world up: {"plane": n, "gravity": n, ...}
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def yaw_scale_align(pred: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Best single rotation about +Y and scale (least squares) of `pred (N, J, 3)` onto
+    `target (N, J, 3)`, both already root-relative; returns the aligned `pred`."""
+    p, t = pred.reshape(-1, 3), target.reshape(-1, 3)
+    # Rotation about Y by a: x' = cos a x + sin a z, z' = -sin a x + cos a z.
+    a = np.sum(p[:, 0] * t[:, 0] + p[:, 2] * t[:, 2])
+    b = np.sum(p[:, 2] * t[:, 0] - p[:, 0] * t[:, 2])
+    ang = np.arctan2(b, a)
+    c, s = np.cos(ang), np.sin(ang)
+    rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    rp = p @ rot.T
+    scale = np.sum(rp * t) / max(np.sum(rp * rp), 1e-12)
+    return (scale * rp).reshape(pred.shape)
+
+
+def f1(pred: np.ndarray, truth: np.ndarray) -> float:
+    """F1 score of boolean arrays; NaN when neither has a positive."""
+    tp = float(np.sum(pred & truth))
+    denom = float(np.sum(pred) + np.sum(truth))
+    return float("nan") if denom == 0 else 2.0 * tp / denom
+
+
+def _true_world(batch: Batch) -> tuple[np.ndarray, np.ndarray]:
+    """The clip's true joints `(T, 17, 3)` in a gravity-aligned frame (metres, +Y up, Y = 0 on
+    the floor estimated from the contact ankles) and the camera -> that frame rotation `(3, 3)`."""
+    from .postprocess.foot_ik import rotations_between
+
+    mm = float(batch.metres_per_unit[0])
+    cam = (batch.positions[0].numpy() + batch.true_root()[0, :, None].numpy()).astype(np.float64) * mm
+    up = batch.up[0].numpy().astype(np.float64)
+    rot = rotations_between(up[None], np.array([[0.0, 1.0, 0.0]]))[0].as_matrix()
+    world = cam @ rot.T
+    bones = batch.bones[0].numpy().astype(np.float64) * mm
+    contact = batch.contacts[0].numpy() > 0.5
+    ankle_y = world[:, _FEET, 1]
+    level = np.median(ankle_y[contact]) if contact.any() else np.percentile(ankle_y.min(axis=1), 10)
+    world[..., 1] -= level - S.ANKLE_HEIGHT_FRACTION * S.stature(bones)
+    return world, rot
+
+
+def _keypoints(batch: Batch) -> tuple[Keypoints2D, float]:
+    """The batch's 2D as a detector would hand it over: pixels of IMAGE_SIZE at MODEL_FPS."""
+    focal = C.default_focal_px(IMAGE_SIZE)
+    uv = batch.uv[0].numpy().astype(np.float64)
+    conf = batch.confidence[0].numpy().astype(np.float64)
+    px = C.normalised_to_pixels(uv, IMAGE_SIZE, focal)
+    pts = np.concatenate([np.where((conf > 0)[..., None], px, 0.0), conf[..., None]], axis=-1)
+    return Keypoints2D(points=pts, fps=MODEL_FPS, image_size=IMAGE_SIZE, source="evaluation"), focal
+
+
+def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gravity: bool = False) -> dict:
+    """One clip's raw world-frame errors (see the module docstring). oracle_gravity: align with
+    the true world up instead of the estimate (an upper bound that isolates the pose's share)."""
+    from .postprocess import world as W
+    from .postprocess.foot_ik import foot_ik as solve_feet
+
+    true_world, _ = _true_world(batch)
+    mm = float(batch.metres_per_unit[0])
+    true_bones = batch.bones[0].numpy().astype(np.float64) * mm
+    kp, focal = _keypoints(batch)
+    motion = predictor.predict(kp, focal_px=focal, height_m=S.stature(true_bones))
+    gravity = getattr(predictor, "last_gravity", None)
+    if oracle_gravity:
+        from .gravity import GravityEstimate
+
+        gravity = GravityEstimate.from_up(batch.up[0].numpy().astype(np.float64))
+    motion, align = W.to_world(motion, gravity=gravity)
+    if foot_ik:
+        motion, _ = solve_feet(motion, ground_y=W.standing_ankle_height(motion.bones))
+    pred = motion.positions()
+    true_up = batch.up[0].numpy().astype(np.float64)
+
+    pred_rel = pred - pred[:, :1]
+    true_rel = true_world - true_world[:, :1]
+    aligned = yaw_scale_align(pred_rel, true_rel)
+    g_err = np.linalg.norm(aligned - true_rel, axis=-1).mean(axis=1) * 1000.0
+
+    def torso(x):
+        v = x[:, _SHOULDERS].mean(axis=1) - x[:, _HIPS].mean(axis=1)
+        return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+    lean = np.degrees(np.arccos(np.clip(np.sum(torso(aligned) * torso(true_rel), axis=-1), -1.0, 1.0)))
+    from .evaluate import procrustes_align
+
+    p_err = np.linalg.norm(procrustes_align(pred_rel, true_rel) - true_rel, axis=-1).mean(axis=1) * 1000.0
+    up_used = align.ground_normal
+    up_err = float(np.degrees(np.arccos(np.clip(up_used @ true_up, -1.0, 1.0))))
+    if gravity is not None:
+        tp, tr = C.pitch_roll_deg(true_up)
+        pitch_err, roll_err = abs(gravity.pitch_deg - float(tp)), abs(gravity.roll_deg - float(tr))
+    else:
+        pitch_err = roll_err = float("nan")
+    truth = batch.contacts[0].numpy() > 0.5
+    said = np.asarray(motion.contacts) > 0.5
+    # Heights above the floor, the prediction scaled to the true stature (it is already, up to
+    # the height rescale) and compared where the mocap foot is down.
+    ratio = S.stature(true_bones) / S.stature(motion.bones)
+    floor_err = np.abs(pred[:, _FEET, 1] * ratio - true_world[:, _FEET, 1])[truth] * 1000.0
+    return {
+        "gravity_mpjpe": g_err, "lean": lean, "pmpjpe": p_err, "up": up_err,
+        "pitch": pitch_err, "roll": roll_err, "said": said, "truth": truth,
+        "floor": floor_err, "method": align.ground_method,
+    }
+
+
+def combine(parts: list[dict]) -> WorldMetrics:
+    cat = lambda k: np.concatenate([p[k] for p in parts])  # noqa: E731
+    said, truth = cat("said"), cat("truth")
+    methods: dict[str, int] = {}
+    for p in parts:
+        methods[p["method"]] = methods.get(p["method"], 0) + 1
+    floor = cat("floor")
+    return WorldMetrics(
+        clips=len(parts), frames=int(sum(len(p["lean"]) for p in parts)),
+        torso_lean_error_deg=float(cat("lean").mean()),
+        gravity_mpjpe_mm=float(cat("gravity_mpjpe").mean()),
+        pmpjpe_mm=float(cat("pmpjpe").mean()),
+        up_error_deg=float(np.mean([p["up"] for p in parts])),
+        up_error_median_deg=float(np.median([p["up"] for p in parts])),
+        pitch_error_median_deg=float(np.median([p["pitch"] for p in parts])),
+        roll_error_median_deg=float(np.median([p["roll"] for p in parts])),
+        contact_f1_right=f1(said[:, 0], truth[:, 0]),
+        contact_f1_left=f1(said[:, 1], truth[:, 1]),
+        floor_error_mm=float(floor.mean()) if floor.size else float("nan"),
+        up_from=methods,
+    )
+
+
+def evaluate_world(library: MotionLibrary, predictor, clean: bool = True, seed: int = 2020,
+                   cameras: C.CameraRanges = C.WIDE_CAMERAS, foot_ik: bool = True,
+                   oracle_gravity: bool = False, progress: Callable[[int, int], None] | None = None) -> WorldMetrics:
+    """World-frame metrics of `predictor` over every clip of `library`, each seen by one seeded
+    camera of `cameras` (the same cameras for every predictor and run)."""
+    cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0, camera=cameras)
+    sampler = Sampler(library, cfg, seed=seed)
+    parts = []
+    for i, clip in enumerate(library.clips):
+        parts.append(clip_world_metrics(sampler.sample_clip(clip, clean=clean), predictor, foot_ik, oracle_gravity))
+        if progress:
+            progress(i + 1, len(library.clips))
+    return combine(parts)

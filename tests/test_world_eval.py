@@ -1,0 +1,86 @@
+"""The world-frame evaluation scores the truth as perfect and known errors as themselves."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+
+from model import camera as C
+from model import kinematics as K
+from model.motion import Motion
+from model.sampler import Sampler, SamplerConfig
+from model.synthetic import walking_library
+from model.world_eval import clip_world_metrics, combine, f1, yaw_scale_align
+
+
+def test_f1_by_hand():
+    pred = np.array([1, 1, 0, 0, 1], bool)
+    truth = np.array([1, 0, 0, 1, 1], bool)
+    assert f1(pred, truth) == pytest.approx(2 * 2 / (3 + 3))
+    assert np.isnan(f1(np.zeros(3, bool), np.zeros(3, bool)))
+
+
+def test_yaw_scale_align_undoes_a_known_yaw_and_scale():
+    rng = np.random.default_rng(0)
+    target = rng.normal(size=(6, 17, 3))
+    turned = 0.8 * Rotation.from_rotvec([0, 0.7, 0]).apply(target.reshape(-1, 3)).reshape(target.shape)
+    np.testing.assert_allclose(yaw_scale_align(turned, target), target, atol=1e-9)
+    # A tilt is not undone: that is what the metric is for.
+    tilted = Rotation.from_rotvec([0.2, 0, 0]).apply(target.reshape(-1, 3)).reshape(target.shape)
+    assert np.abs(yaw_scale_align(tilted, target) - target).max() > 0.05
+
+
+class TruthPredictor:
+    """Returns the batch's own camera-frame motion: every world-frame error must vanish."""
+
+    def __init__(self, batch, tilt_deg: float = 0.0):
+        mm = float(batch.metres_per_unit[0])
+        rot = K.expand_rotations(batch.quats[0].double()).numpy()
+        self.motion = Motion(bones=batch.bones[0].double().numpy() * mm, rotations=rot,
+                             root_positions=batch.true_root()[0].double().numpy() * mm,
+                             contacts=batch.contacts[0].double().numpy(), fps=30.0)
+        from model.gravity import GravityEstimate
+
+        up = Rotation.from_rotvec([np.deg2rad(tilt_deg), 0, 0]).apply(batch.up[0].double().numpy())
+        self.last_gravity = GravityEstimate.from_up(up)
+
+    def predict(self, kp, focal_px=None, height_m=None, progress=None):
+        return self.motion
+
+
+@pytest.fixture(scope="module")
+def wide_batch():
+    lib = walking_library(clips=1, frames=90, seed=2)
+    cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0,
+                        camera=C.WIDE_CAMERAS)
+    return Sampler(lib, cfg, seed=11).sample_clip(lib.clips[0], clean=True)
+
+
+def test_the_truth_scores_zero(wide_batch):
+    parts = [clip_world_metrics(wide_batch, TruthPredictor(wide_batch), foot_ik=False)]
+    m = combine(parts)
+    # Walking straight, the contacts lie along a line that sets part of world up; the mocap
+    # labels admit ankles up to 20 mm off the ground, so that line is level only to ~0.05 deg.
+    assert m.torso_lean_error_deg < 0.1 and m.gravity_mpjpe_mm < 1.0 and m.pmpjpe_mm < 0.05
+    assert m.up_error_deg < 0.1 and m.pitch_error_median_deg < 0.01 and m.roll_error_median_deg < 0.01
+    assert m.contact_f1_right == 1.0 and m.contact_f1_left == 1.0
+    assert m.floor_error_mm < 5.0
+    assert sum(m.up_from.values()) == 1
+
+
+def test_a_wrong_gravity_shows_as_lean_and_up_error(wide_batch):
+    """The same motion, world up estimated 8 degrees off and no contacts to correct it: the
+    torso-lean and up errors read about 8 degrees, and the pitch error about 8 too."""
+    pred = TruthPredictor(wide_batch, tilt_deg=8.0)
+    pred.motion = pred.motion.with_(contacts=np.zeros_like(pred.motion.contacts))
+    m = combine([clip_world_metrics(wide_batch, pred, foot_ik=False)])
+    up = wide_batch.up[0].double().numpy()
+    tilted = Rotation.from_rotvec([np.deg2rad(8.0), 0, 0]).apply(up)
+    assert m.up_error_deg == pytest.approx(np.degrees(np.arccos(up @ tilted)), abs=1e-3)
+    assert 7.0 < m.up_error_deg <= 8.0
+    assert 5.0 < m.torso_lean_error_deg < 8.5
+    assert m.gravity_mpjpe_mm > 20.0
+    assert m.pmpjpe_mm < 0.05  # the pose itself is perfect: PA-MPJPE cannot see a tilt
+    assert m.up_from == {"gravity": 1}
