@@ -252,7 +252,7 @@ def plan_jobs(
     subfolder per input when there are several. Raises CliError naming the offending path.
     """
     if not outputs:
-        raise CliError("no output given; pass -o OUT.bvh (or .glb, .npz) or -o FOLDER/")
+        raise CliError("no output given; pass -o OUT.bvh (or .fbx, .glb, .npz) or -o FOLDER/")
     several = len(inputs) > 1
     file_targets = [o for o in outputs if not is_folder_target(o)]
     if several and file_targets:

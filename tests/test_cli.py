@@ -274,9 +274,9 @@ def test_decoder_crash_becomes_one_line_error(tmp_path, capsys, predictor, monke
 
 def test_unsupported_output_suffix(tmp_path, capsys, predictor):
     clip = write_fake_video(tmp_path / "clip.mp4", 3)
-    bad = tmp_path / "clip.fbx"
+    bad = tmp_path / "clip.usd"
     code, _, err = run(capsys, "video", clip, "-o", tmp_path / "clip.bvh", "-o", bad)
-    assert_one_line_error(code, err, str(bad), ".fbx", ".bvh")
+    assert_one_line_error(code, err, str(bad), ".usd", ".bvh")
     assert listing(tmp_path) == ["clip.mp4"]  # validated before anything was written
 
 

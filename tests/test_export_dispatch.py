@@ -22,7 +22,7 @@ def motion(T: int = 3) -> Motion:
 
 
 def test_supported_suffixes():
-    assert SUPPORTED_SUFFIXES == (".bvh", ".glb", ".npz")
+    assert SUPPORTED_SUFFIXES == (".bvh", ".fbx", ".glb", ".npz")
 
 
 def test_dispatch_by_suffix_case_insensitive(tmp_path):
@@ -41,7 +41,7 @@ def test_dispatch_by_suffix_case_insensitive(tmp_path):
     assert (tmp_path / "c.json").exists()
 
 
-@pytest.mark.parametrize("name", ["out.fbx", "out", "out.bvh.txt"])
+@pytest.mark.parametrize("name", ["out.usd", "out", "out.bvh.txt"])
 def test_unknown_suffix_names_the_path_and_lists_formats(tmp_path, name):
     target = tmp_path / name
     with pytest.raises(InputError) as info:

@@ -46,7 +46,7 @@ def test_suffix_check_is_case_insensitive(tmp_path):
 @pytest.mark.parametrize(
     "inputs, outputs, message",
     [
-        (["a.mp4"], ["{t}/a.fbx"], "unsupported output format ('.fbx')"),
+        (["a.mp4"], ["{t}/a.usd"], "unsupported output format ('.usd')"),
         (["a.mp4"], ["{t}/a"], "unsupported output format (no suffix)"),
         (["a.mp4"], ["{t}/a.bvh", "{t}/a.bvh"], "the same output is given twice"),
         (["a.mp4", "b.mp4"], ["{t}/x.bvh"], "2 inputs need an output folder"),

@@ -67,7 +67,7 @@ OutputOpt = Annotated[
         "--output",
         "-o",
         metavar="OUT",
-        help="Output file: [bold].bvh[/], [bold].glb[/] or [bold].npz[/] (repeat -o for several), "
+        help="Output file: [bold].bvh[/], [bold].fbx[/], [bold].glb[/] or [bold].npz[/] (repeat -o for several), "
         "or a folder ending with [bold]/[/] to write FOLDER/<name>.bvh.",
         show_default=False,
     ),

@@ -1,4 +1,5 @@
-"""Exporters: a `Motion` to BVH (rig retargeting), GLB (viewers, game engines) or NPZ (analysis).
+"""Exporters: a `Motion` to BVH (rig retargeting), FBX (studio and game-engine pipelines), GLB
+(viewers, game engines) or NPZ (analysis).
 
 `export_motion` picks the writer from the output suffix; every writer refuses NaN motion and
 writes atomically, and the same Motion always gives a byte-identical file.
@@ -12,10 +13,11 @@ from model.errors import InputError
 from model.motion import Motion
 
 from .bvh import ROTATION_ORDERS, UNIT_SCALE, write_bvh
+from .fbx import write_fbx
 from .glb import write_glb
 from .npz import write_npz
 
-SUPPORTED_SUFFIXES: tuple[str, ...] = (".bvh", ".glb", ".npz")
+SUPPORTED_SUFFIXES: tuple[str, ...] = (".bvh", ".fbx", ".glb", ".npz")
 
 __all__ = [
     "ROTATION_ORDERS",
@@ -23,6 +25,7 @@ __all__ = [
     "UNIT_SCALE",
     "export_motion",
     "write_bvh",
+    "write_fbx",
     "write_glb",
     "write_npz",
 ]
@@ -31,7 +34,8 @@ __all__ = [
 def export_motion(motion: Motion, path: str | Path, units: str = "cm") -> Path:
     """Write `motion` to `path` in the format its suffix names (case-insensitive); returns the path.
 
-    units applies to BVH only ("cm" or "m"); GLB and NPZ are always metres.
+    units applies to BVH only ("cm" or "m"); FBX is always centimetres (its own unit declared in the
+    file, so importers scale it), GLB and NPZ always metres.
     Raises InputError for an unsupported suffix or units, or a missing output folder.
     """
     path = Path(path)
@@ -48,6 +52,8 @@ def export_motion(motion: Motion, path: str | Path, units: str = "cm") -> Path:
         raise InputError(f"output folder {str(path.parent)!r} does not exist", path)
     if suffix == ".bvh":
         write_bvh(motion, path, units=units)
+    elif suffix == ".fbx":
+        write_fbx(motion, path)
     elif suffix == ".glb":
         write_glb(motion, path)
     else:
