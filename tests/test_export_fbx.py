@@ -240,7 +240,7 @@ def test_assimp_info_lists_the_skeleton_and_one_animation(tmp_path):
 
 
 @needs_assimp
-@pytest.mark.parametrize("fps", [30.0, 12.5])
+@pytest.mark.parametrize("fps", [30.0, 30000 / 1001, 12.5])  # named, named fractional, custom
 def test_assimp_positions_rate_and_duration(tmp_path, fps):
     motion = random_motion(T=9, seed=int(fps), fps=fps)
     fbx = tmp_path / "clip.fbx"
@@ -270,6 +270,19 @@ def test_assimp_upright_and_tpose_rest(tmp_path):
         np.testing.assert_allclose(local[:3, :3], np.eye(3), atol=1e-6)
         rest[j] = local[:3, 3] / 100.0 + (rest[S.PARENTS[j]] if j else 0.0)
     np.testing.assert_allclose(rest - rest[0], S.tpose_positions(BONES), atol=TOL, rtol=0)
+
+
+@needs_assimp
+def test_assimp_reads_a_clip_without_frames_as_a_bare_skeleton(tmp_path):
+    motion = random_motion(T=3)
+    motion = motion.with_(rotations=motion.rotations[:0], root_positions=motion.root_positions[:0],
+                          contacts=motion.contacts[:0])
+    fbx = tmp_path / "empty.fbx"
+    write_fbx(motion, fbx)
+    proc = subprocess.run([ASSIMP, "info", str(fbx)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert re.search(r"Animations:\s+0\b", proc.stdout)
+    assert sorted(re.findall(r"[└├]╴(\S+)", proc.stdout.split("Node hierarchy:")[1])) == sorted(S.EXPORT_NAMES)
 
 
 # --------------------------------------------------------------------------- real clip, CLI
