@@ -56,8 +56,7 @@ TIME_MODE_CUSTOM = 14
 _KEY_FLAGS_LINEAR = 0x00000004
 # The per-key data block: right slope, next left slope, tangent weights, velocity. The third
 # entry is two int16 weights (3333/10000 each, the SDK default) packed into the float's bits.
-_KEY_DATA = np.array([0, 0, 0x0D050D05, 0], dtype="<i4").view("<f4").copy()
-_KEY_DATA[[0, 1, 3]] = 0.0
+_KEY_DATA = np.array([0, 0, 0x0D050D05, 0], dtype="<i4").view("<f4")
 
 
 def time_mode(fps: float) -> int:
