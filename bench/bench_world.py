@@ -5,7 +5,9 @@ Variants (all with the shipped MotioNet weights and the 2D fit):
 - before: the network on the keypoints as the camera saw them, no gravity estimate (world up
   from the foot contacts, else the camera's up axis) -- the behaviour before issue 18;
 - virtual camera: the network in a virtual camera that looks at the performer, no gravity;
-- virtual camera + gravity: what `motionet video` does now;
+- virtual camera + gravity: with the network's contacts only;
+- virtual camera + gravity + motion contacts: what `motionet video` does now (contacts also
+  where a foot stays still on the floor, `postprocess.contacts`);
 - oracle gravity: the true world up (not available to users): the pose's own share of the error.
 
     python bench/bench_world.py --val ../shared/data/mocap/val --cache cache/mocap \\
@@ -34,7 +36,7 @@ def main() -> None:
     ap.add_argument("--gravity", default="weights/gravity_default.pt")
     ap.add_argument("--max-clips", type=int, default=0)
     ap.add_argument("--noisy", action="store_true", help="simulated detector noise instead of clean 2D")
-    ap.add_argument("--variants", default="before,virtual,virtual+gravity,oracle")
+    ap.add_argument("--variants", default="before,virtual,virtual+gravity,virtual+gravity+contacts,oracle")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     lib = build_library([Path(a.val)], cache_dir=Path(a.cache) if a.cache else None)
@@ -44,10 +46,11 @@ def main() -> None:
                "gravity_weights": a.gravity, "variants": {}}
     for name in a.variants.split(","):
         pred = load_predictor(Path(a.weights) if a.weights else None, gravity_weights=None)
-        pred.gravity = load_gravity(Path(a.gravity)) if name == "virtual+gravity" else None
+        pred.gravity = load_gravity(Path(a.gravity)) if "gravity" in name else None
         pred.rectify = name != "before"
         t0 = time.perf_counter()
-        m = evaluate_world(lib, pred, clean=not a.noisy, oracle_gravity=name == "oracle")
+        m = evaluate_world(lib, pred, clean=not a.noisy, oracle_gravity=name == "oracle",
+                           motion_contacts=name.endswith("contacts") or name == "oracle")
         results["variants"][name] = {**m.to_dict(), "seconds": round(time.perf_counter() - t0, 1)}
         print(name, json.dumps(results["variants"][name]), flush=True)
     if a.json:

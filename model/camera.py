@@ -125,7 +125,7 @@ def pitch_roll_deg(up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     up = np.asarray(up, dtype=np.float64)
     up = up / np.linalg.norm(up, axis=-1, keepdims=True)
     pitch = np.degrees(np.arcsin(np.clip(up[..., 2], -1.0, 1.0)))
-    roll = np.degrees(np.arctan2(-up[..., 0], up[..., 1]))
+    roll = np.degrees(np.arctan2(-up[..., 0], up[..., 1])) + 0.0  # + 0.0: no "-0.0" in reports
     return pitch, roll
 
 

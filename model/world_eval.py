@@ -111,7 +111,8 @@ def _keypoints(batch: Batch) -> tuple[Keypoints2D, float]:
     return Keypoints2D(points=pts, fps=MODEL_FPS, image_size=IMAGE_SIZE, source="evaluation"), focal
 
 
-def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gravity: bool = False) -> dict:
+def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gravity: bool = False,
+                       motion_contacts: bool = True) -> dict:
     """One clip's raw world-frame errors (see the module docstring). oracle_gravity: align with
     the true world up instead of the estimate (an upper bound that isolates the pose's share)."""
     from .postprocess import world as W
@@ -128,6 +129,10 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
 
         gravity = GravityEstimate.from_up(batch.up[0].numpy().astype(np.float64))
     motion, align = W.to_world(motion, gravity=gravity)
+    if motion_contacts:
+        from .postprocess.contacts import add_motion_contacts
+
+        motion, _ = add_motion_contacts(motion, W.standing_ankle_height(motion.bones))
     if foot_ik:
         motion, _ = solve_feet(motion, ground_y=W.standing_ankle_height(motion.bones))
     pred = motion.positions()
@@ -191,14 +196,15 @@ def combine(parts: list[dict]) -> WorldMetrics:
 
 def evaluate_world(library: MotionLibrary, predictor, clean: bool = True, seed: int = 2020,
                    cameras: C.CameraRanges = C.WIDE_CAMERAS, foot_ik: bool = True,
-                   oracle_gravity: bool = False, progress: Callable[[int, int], None] | None = None) -> WorldMetrics:
+                   oracle_gravity: bool = False, motion_contacts: bool = True, progress: Callable[[int, int], None] | None = None) -> WorldMetrics:
     """World-frame metrics of `predictor` over every clip of `library`, each seen by one seeded
     camera of `cameras` (the same cameras for every predictor and run)."""
     cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0, camera=cameras)
     sampler = Sampler(library, cfg, seed=seed)
     parts = []
     for i, clip in enumerate(library.clips):
-        parts.append(clip_world_metrics(sampler.sample_clip(clip, clean=clean), predictor, foot_ik, oracle_gravity))
+        parts.append(clip_world_metrics(sampler.sample_clip(clip, clean=clean), predictor, foot_ik, oracle_gravity,
+                                        motion_contacts))
         if progress:
             progress(i + 1, len(library.clips))
     return combine(parts)

@@ -39,6 +39,7 @@ if TYPE_CHECKING:  # these pull in torch / OpenCV; keep `motionet --help` fast
     from detectors.video import VideoInfo
     from model.motion import Motion
     from model.postprocess.foot_ik import FootIKReport
+    from model.postprocess.contacts import ContactReport
     from model.postprocess.world import WorldAlignment
 
 
@@ -140,6 +141,7 @@ class MotionReport:
     foot_ik: bool
     world_alignment: WorldAlignment | None = None  # identity in camera space
     foot_ik_report: FootIKReport | None = None  # None with --no-foot-ik
+    contact_report: ContactReport | None = None  # None in camera space
     # The fit to the 2D keypoints: mean reprojection residual before and after, in units of
     # the clip's 2D body scale; None with --no-refine.
     reprojection: tuple[float, float] | None = None
@@ -468,12 +470,16 @@ def estimate_motion(
 
         motion = scale_to_height(motion, height_m)
         rescaled = True
+    contact_report = None
     if options.camera_space:
         motion, alignment = world.camera_space(motion)
         ground_y = None  # no floor in camera space: each pin keeps its own mean height
     else:
+        from model.postprocess.contacts import add_motion_contacts
+
         motion, alignment = world.to_world(motion, gravity=getattr(predictor, "last_gravity", None))
         ground_y = world.standing_ankle_height(motion.bones)
+        motion, contact_report = add_motion_contacts(motion, ground_y)
     ik_report = None
     if options.foot_ik:
         from model.postprocess.foot_ik import foot_ik
@@ -495,6 +501,7 @@ def estimate_motion(
         foot_ik=options.foot_ik,
         world_alignment=alignment,
         foot_ik_report=ik_report,
+        contact_report=contact_report,
         reprojection=_reprojection(predictor),
     )
     return motion, report, t1 - t0, t2 - t1

@@ -75,6 +75,10 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
             rows.append(("camera (estimated)", line))
     else:
         rows.append(("space", "camera (--camera-space)"))
+    contacts = getattr(r, "contact_report", None)
+    if contacts is not None:
+        rows.append(("foot contacts", f"{contacts.from_network} (frame, foot) from the network, "
+                                      f"{contacts.added_from_motion} added where a foot stays still on the floor"))
     if r.reprojection is not None:
         before, after = (100.0 * x for x in r.reprojection)
         rows.append(("2D fit", f"reprojection {before:.1f}% → {after:.1f}% of body size"))

@@ -307,6 +307,31 @@ def test_summary_rows():
     assert outputs == ["[bold]clip.bvh[/]", "[bold]clip.glb[/]"]
 
 
+def test_summary_says_where_world_up_came_from():
+    """The new lines: which evidence set world up, the estimated camera pitch and roll, how far
+    the contact floor was from gravity, and how many contacts the motion added."""
+    from dataclasses import replace
+
+    from model.gravity import GravityEstimate
+    from model.postprocess.contacts import ContactReport
+    from model.postprocess.world import WorldAlignment
+
+    up = np.array([0.0, np.cos(np.deg2rad(35.0)), np.sin(np.deg2rad(35.0))])
+    align = replace(WorldAlignment.identity(), ground_method="gravity", gravity=GravityEstimate.from_up(up))
+    report = replace(_result().report, world_alignment=align, contact_report=ContactReport(40, 25))
+    rows = dict(summary_rows(_result(report=report)))
+    assert rows["space"] == "world, floor at y = 0 (up from the estimated gravity)"
+    assert rows["camera (estimated)"] == "pitch +35.0° (+ looks down), roll +0.0°"
+    assert rows["foot contacts"].startswith("40 (frame, foot) from the network, 25 added")
+    align = replace(align, ground_method="plane", floor_gravity_angle_deg=3.25)
+    rows = dict(summary_rows(_result(report=replace(report, world_alignment=align))))
+    assert "floor fitted to the foot contacts" in rows["space"]
+    assert rows["camera (estimated)"].endswith("floor plane 3.2° from it")
+    align = replace(WorldAlignment.identity(), ground_method="camera_up")
+    rows = dict(summary_rows(_result(report=replace(report, world_alignment=align))))
+    assert "no gravity estimate" in rows["space"] and "camera (estimated)" not in rows
+
+
 def test_summary_escapes_markup_in_paths():
     from motionet_cli.summary import render_summary
 

@@ -1,0 +1,72 @@
+"""Contacts from the motion: a still foot at floor level is down, a moving or raised one is not,
+whatever the network's contact head said."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from model import quaternion as Q
+from model import skeleton as S
+from model.motion import Motion
+from model.postprocess import standing_ankle_height
+from model.postprocess.contacts import HEIGHT_TOLERANCE_M, add_motion_contacts, still_and_down
+from model.postprocess.foot_ik import foot_ik
+
+BONES = np.array([0.11, 0.44, 0.41, 0.12, 0.26, 0.11, 0.17, 0.16, 0.29, 0.25])
+R, L = 0, 1
+
+
+def one_leg_stance(T: int = 90, lift: float = 0.0) -> Motion:
+    """Standing on the left leg, the right knee raised and swinging; the left ankle rests at
+    its standing height (+ `lift` metres: a jump when > 0), nothing claimed by the network."""
+    rot = Q.np_qidentity((T, S.NUM_JOINTS))
+    swing = 0.9 + 0.3 * np.sin(np.linspace(0, 4 * np.pi, T))
+    rot[:, S.JOINT_INDEX["right_hip"]] = Q.from_scipy(Rotation.from_rotvec(np.outer(-swing, [1, 0, 0])), (T,))
+    rot[:, S.JOINT_INDEX["right_knee"]] = Q.from_scipy(Rotation.from_rotvec(np.outer(swing, [1, 0, 0])), (T,))
+    root = np.zeros((T, 3))
+    pos = Motion(BONES, rot, root, np.zeros((T, 2)), 30.0).positions()
+    root[:, 1] = standing_ankle_height(BONES) + lift - pos[:, S.FEET[L], 1]
+    return Motion(BONES, rot, root, np.zeros((T, 2)), 30.0)
+
+
+def test_the_planted_foot_of_a_one_leg_stance_is_found():
+    motion = one_leg_stance()
+    out, report = add_motion_contacts(motion, standing_ankle_height(BONES))
+    assert np.all(out.contacts[:, L] == 1.0)
+    assert np.all(out.contacts[:, R] == 0.0)  # raised and moving
+    assert report.from_network == 0 and report.added_from_motion == motion.num_frames
+
+
+def test_a_jump_adds_no_contact_and_network_contacts_are_kept():
+    jump = one_leg_stance(lift=2.5 * HEIGHT_TOLERANCE_M)
+    said = np.zeros((jump.num_frames, 2))
+    said[:10, R] = 0.9
+    out, report = add_motion_contacts(jump.with_(contacts=said), standing_ankle_height(BONES))
+    np.testing.assert_array_equal(out.contacts, said)
+    assert report.from_network == 10 and report.added_from_motion == 0
+
+
+def test_a_sliding_foot_is_not_down():
+    motion = one_leg_stance()
+    slide = motion.root_positions.copy()
+    slide[:, 0] += np.arange(motion.num_frames) * 0.02  # 0.6 m/s, five times the labels' limit
+    moving = motion.with_(root_positions=slide)
+    assert not still_and_down(moving.positions(), 30.0, standing_ankle_height(BONES))[:, L].any()
+
+
+def test_foot_ik_pins_the_found_foot():
+    """Jitter the body by +-4 mm: with the added contacts foot IK holds the stance foot still
+    on the floor (a straight standing leg cannot reach down further when the hips rise, so the
+    height keeps a few millimetres)."""
+    motion = one_leg_stance()
+    rng = np.random.default_rng(0)
+    noisy = motion.with_(root_positions=motion.root_positions + rng.uniform(-0.004, 0.004, (motion.num_frames, 3)))
+    with_contacts, _ = add_motion_contacts(noisy, standing_ankle_height(BONES))
+    assert with_contacts.contacts[:, L].mean() > 0.9
+    pinned, _ = foot_ik(with_contacts, ground_y=standing_ankle_height(BONES))
+    ankle = pinned.positions()[:, S.FEET[L]]
+    down = with_contacts.contacts[:, L] > 0.5
+    assert np.ptp(ankle[down][:, [0, 2]], axis=0).max() < 0.001
+    assert np.abs(ankle[down, 1] - standing_ankle_height(BONES)).max() < 0.005
+    assert np.ptp(noisy.positions()[down, S.FEET[L]], axis=0).max() > 0.005
