@@ -4,7 +4,11 @@
       -> predictor.predict (camera frame, metres, skeleton at the requested height)
       -> scale_to_height (only if the predictor's skeleton is off the requested height)
       -> to_world (unless camera space) -> foot_ik (if on) -> motion.check_finite()
+      -> export edits (`model.motion_edit`: --start/--end, --fps, --in-place, --tpose-frame)
       -> export to every output, all or nothing
+
+The export edits are one call between the estimate and the exporters, so every format gets
+them; --preview and --plots show the whole estimate, frame for frame with the input.
 
 Validation (`plan_jobs`, `check_video`, `check_keypoints_dir`) runs before any heavy work, so
 a typo in an output path fails in milliseconds, not after minutes of detection. Every write
@@ -30,6 +34,7 @@ from typing import TYPE_CHECKING, Protocol
 from detectors import stride as ST
 from model.keypoints import Keypoints2D
 from model import skeleton as S
+from model.motion_edit import EditReport, ExportEdits, check_edits
 
 from .errors import CliError, PipelineError
 from .progress import Reporter
@@ -69,6 +74,8 @@ class PipelineOptions:
     height_m: performer's stature in metres; None -> the model's DEFAULT_HEIGHT_M.
     focal_px: focal length in pixels; None -> `model.camera.default_focal_px` (image diagonal).
     units: BVH length unit, "cm" or "m" (GLB/NPZ are always metres).
+    edits: trim, resampling, in place and T-pose frame, applied to every output
+        (`model.motion_edit`).
     """
 
     height_m: float | None = None
@@ -76,6 +83,7 @@ class PipelineOptions:
     units: str = "cm"
     foot_ik: bool = True
     camera_space: bool = False
+    edits: ExportEdits = ExportEdits()
 
 
 @dataclass(frozen=True)
@@ -164,6 +172,7 @@ class PipelineResult:
     keypoints_dir: Path | None = None
     image_size_estimated: bool = False  # OpenPose input without --image-size
     person_choice: str | None = None  # the detector's account of whom it followed
+    edit_report: EditReport | None = None  # what the export edits did (None: not run)
 
     @property
     def duration_s(self) -> float:
@@ -500,6 +509,30 @@ def estimate_motion(
     return motion, report, t1 - t0, t2 - t1
 
 
+def check_clip_edits(edits: ExportEdits, frames: int, fps: float, what: str | Path) -> None:
+    """CliError naming `what` when --start/--end fall outside a clip of `frames` at `fps`;
+    called as soon as the clip's length is known (the video header, then the keypoints), so a
+    range past the end fails before the network runs."""
+    if frames <= 0 or not fps > 0:
+        return
+    try:
+        check_edits(edits, frames / fps)
+    except ValueError as exc:
+        raise CliError(str(exc), what) from None
+
+
+def edit_for_export(motion: Motion, options: PipelineOptions) -> tuple[Motion, EditReport]:
+    """The export edits (`model.motion_edit.apply_edits`) on the estimated motion: what every
+    exporter writes. In world space --in-place holds the root at X = Z = 0 and the T-pose frame
+    stands on the floor; in camera space both keep the first frame's position."""
+    from model.motion_edit import apply_edits
+
+    try:
+        return apply_edits(motion, options.edits, on_floor=not options.camera_space)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+
+
 def _reprojection(predictor: Predictor) -> tuple[float, float] | None:
     fit = getattr(predictor, "last_refinement", None)  # test doubles may have none
     return None if fit is None else (fit.reprojection_before, fit.reprojection_after)
@@ -629,11 +662,13 @@ def run_video(
                                lambda n: update(n, max(total, n)))
     choice = getattr(detector, "last_choice", None)  # detectors.blazepose.PersonChoice, if any
     t1 = time.perf_counter()
+    check_clip_edits(options.edits, kp.num_frames, kp.fps, job.input)
 
     motion, report, net_s, post_s = estimate_motion(kp, predictor, options, reporter)
 
     t2 = time.perf_counter()
-    outputs = write_outputs(motion, job.outputs, options.units, kp, job.keypoints_dir, job.input.stem)
+    exported, edit_report = edit_for_export(motion, options)
+    outputs = write_outputs(exported, job.outputs, options.units, kp, job.keypoints_dir, job.input.stem)
     outputs += write_views(job, motion, kp, report, reporter, video=job.input)
     t3 = time.perf_counter()
 
@@ -643,7 +678,7 @@ def run_video(
         source=kp.source or getattr(detector, "name", "detector"),
         frames=kp.num_frames,
         input_fps=float(kp.fps),
-        output_fps=float(motion.fps),
+        output_fps=float(exported.fps),
         image_size=tuple(kp.image_size),
         person=person,
         person_choice=choice.summary() if hasattr(choice, "summary") else None,
@@ -652,6 +687,7 @@ def run_video(
         timings=StageTimings(keypoints_s=t1 - t0, network_s=net_s, postprocess_s=post_s, export_s=t3 - t2),
         outputs=outputs,
         keypoints_dir=job.keypoints_dir,
+        edit_report=edit_report,
     )
 
 
@@ -677,10 +713,12 @@ def run_keypoints(
     reporter: Reporter,
 ) -> PipelineResult:
     """Keypoints read from an OpenPose folder (`read_keypoints`, `read_s` seconds) -> outputs."""
+    check_clip_edits(options.edits, kp.num_frames, kp.fps, job.input)
     motion, report, net_s, post_s = estimate_motion(kp, predictor, options, reporter)
 
     t2 = time.perf_counter()
-    outputs = write_outputs(motion, job.outputs, options.units)
+    exported, edit_report = edit_for_export(motion, options)
+    outputs = write_outputs(exported, job.outputs, options.units)
     outputs += write_views(job, motion, kp, report, reporter)
     t3 = time.perf_counter()
     return PipelineResult(
@@ -689,7 +727,7 @@ def run_keypoints(
         source=kp.source or "OpenPose JSON",
         frames=kp.num_frames,
         input_fps=float(kp.fps),
-        output_fps=float(motion.fps),
+        output_fps=float(exported.fps),
         image_size=tuple(kp.image_size),
         person=kopts.person,
         frames_missing=kp.frames_missing(),
@@ -697,4 +735,5 @@ def run_keypoints(
         timings=StageTimings(keypoints_s=read_s, network_s=net_s, postprocess_s=post_s, export_s=t3 - t2),
         outputs=outputs,
         image_size_estimated=kopts.image_size is None,
+        edit_report=edit_report,
     )

@@ -8,6 +8,8 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from model import skeleton as S
+
 from .pipeline import PipelineResult
 
 # model.postprocess.world.GroundMethod -> words
@@ -34,6 +36,31 @@ def _person(result: PipelineResult) -> str:
     if result.person_choice:
         return f"{asked}: {escape(result.person_choice)}"
     return asked
+
+
+def _root(result: PipelineResult) -> str:
+    """Where the exported root joint is and what its path means, for importers' root-motion
+    settings (Unity's Humanoid "Root Transform Position", Unreal's root motion)."""
+    edits = result.edit_report
+    where = f"{S.EXPORT_NAMES[0]} (the root joint of every output)"
+    if edits is not None and edits.in_place:
+        held = "X = Z = 0" if result.report.world_aligned else "the first frame's X and Z"
+        return f"{where}; in place (--in-place): held at {held}, height kept"
+    if result.report.world_aligned:
+        return f"{where}; carries the root motion: starts at X = Z = 0 facing +Z"
+    return f"{where}; in the camera frame (--camera-space)"
+
+
+def _edit_rows(result: PipelineResult) -> list[tuple[str, str]]:
+    """The export options applied and, when they change it, the frames every output holds."""
+    edits = result.edit_report
+    if edits is None:
+        return []
+    rows = [("export options", "; ".join(edits.applied) if edits.applied else "none")]
+    if (edits.frames_out, edits.fps_out) != (edits.frames_in, edits.fps_in):
+        seconds = edits.frames_out / edits.fps_out
+        rows.append(("output frames", f"{edits.frames_out} at {edits.fps_out:g} fps ({seconds:.2f} s)"))
+    return rows
 
 
 def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
@@ -75,6 +102,8 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
     else:
         line = r.foot_ik_report.summary() if hasattr(r.foot_ik_report, "summary") else "on"
         rows.append(("foot IK", escape(line.removeprefix("foot IK: "))))
+    rows.append(("root", _root(result)))
+    rows.extend(_edit_rows(result))
     stages = [
         ("detect" if result.kind == "video" else "read", t.keypoints_s),
         ("network", t.network_s),

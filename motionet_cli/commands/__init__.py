@@ -13,6 +13,8 @@ from typing import Annotated, Any, TypeVar
 
 import typer
 
+from model.motion_edit import ExportEdits, check_edits
+
 from ..errors import CliError, report_exception
 from ..pipeline import Job, PipelineOptions, PipelineResult, Predictor
 from ..progress import Reporter
@@ -20,6 +22,7 @@ from ..progress import Reporter
 F = TypeVar("F", bound=Callable[..., Any])
 
 POST_PANEL = "Post-processing and export"
+EDIT_PANEL = "Export options (every output format)"
 RUN_PANEL = "Run"
 
 
@@ -118,6 +121,38 @@ RefineOpt = Annotated[
         rich_help_panel=POST_PANEL,
     ),
 ]
+# The export edits (model.motion_edit), shared by `video` and `keypoints`. `keypoints` already
+# has --fps for the input's rate, so the output rate is --output-fps there; `video` takes both.
+InPlaceOpt = Annotated[
+    bool,
+    typer.Option(
+        "--in-place",
+        help="Remove the root's (hips') horizontal motion, world X and Z, keeping its height and "
+        "every rotation: a walk on the spot, for game locomotion cycles.",
+        rich_help_panel=EDIT_PANEL,
+    ),
+]
+StartOpt = Annotated[
+    float | None,
+    typer.Option("--start", metavar="S", help="Keep the frames from S seconds on (default: the start).",
+                 show_default=False, rich_help_panel=EDIT_PANEL),
+]
+EndOpt = Annotated[
+    float | None,
+    typer.Option("--end", metavar="S", help="Keep the frames before S seconds (default: to the end).",
+                 show_default=False, rich_help_panel=EDIT_PANEL),
+]
+OUTPUT_FPS_HELP = ("Resample the output to N frames per second (rotations by quaternion slerp, the root "
+                   "linearly, foot contacts from the nearest frame; default: the input's rate).")
+TposeFrameOpt = Annotated[
+    bool,
+    typer.Option(
+        "--tpose-frame",
+        help="Add a T-pose frame 0 (the rest pose, standing on the floor) before the motion, as "
+        "retargeting tools and MotionBuilder characterisation expect.",
+        rich_help_panel=EDIT_PANEL,
+    ),
+]
 WeightsOpt = Annotated[
     Path | None,
     typer.Option("--weights", metavar="FILE", help="Network weights (default: the weights shipped with motionet).", show_default=False, rich_help_panel=RUN_PANEL),
@@ -140,9 +175,11 @@ def effective_flags(quiet: bool, debug: bool) -> tuple[bool, bool]:
 
 
 def pipeline_options(
-    height: float | None, focal: float | None, units: Units, foot_ik: bool, camera_space: bool
+    height: float | None, focal: float | None, units: Units, foot_ik: bool, camera_space: bool,
+    edits: ExportEdits | None = None,
 ) -> PipelineOptions:
-    """Validate the shared option values (one-line CliError) and bundle them."""
+    """Validate the shared option values (one-line CliError) and bundle them. `edits` are
+    checked here for values no clip accepts, and against the clip once its length is known."""
     if height is not None:
         from model.postprocess.height import check_height
 
@@ -154,8 +191,14 @@ def pipeline_options(
             raise CliError(f"--height: {exc}") from None
     if focal is not None and not focal > 0:
         raise CliError(f"--focal must be a positive number of pixels, got {focal:g}")
+    edits = edits or ExportEdits()
+    try:
+        check_edits(edits)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
     return PipelineOptions(
-        height_m=height, focal_px=focal, units=units.value, foot_ik=foot_ik, camera_space=camera_space
+        height_m=height, focal_px=focal, units=units.value, foot_ik=foot_ik, camera_space=camera_space,
+        edits=edits,
     )
 
 

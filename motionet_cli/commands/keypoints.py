@@ -11,19 +11,27 @@ import typer
 
 from detectors.layouts import LAYOUTS
 
+from model.motion_edit import ExportEdits
+
 from ..errors import CliError
 from ..progress import Reporter
 from . import (
     PERSON_HELP,
     CameraSpaceOpt,
+    EDIT_PANEL,
+    OUTPUT_FPS_HELP,
     DebugOpt,
+    EndOpt,
     FocalOpt,
     FootIKOpt,
     HeightOpt,
+    InPlaceOpt,
     OutputOpt,
     QuietOpt,
     RefineOpt,
+    StartOpt,
     ThreadsOpt,
+    TposeFrameOpt,
     Units,
     UnitsOpt,
     WeightsOpt,
@@ -49,6 +57,9 @@ EPILOG = """\
 
   [green]motionet keypoints kp/ -o out/ --fps 30 --layout coco18 --person 2[/]
       18-keypoint COCO JSON, the second most prominent person, written to out/kp.bvh
+
+  [green]motionet keypoints kp/ -o walk.bvh --fps 30 --output-fps 60 --in-place --tpose-frame[/]
+      resample the 30 fps result to 60 fps, walk on the spot, T-pose frame first
 
   [green]motionet keypoints kp/ -o walk.bvh --fps 30 --preview walk_check.mp4 --plots plots/[/]
       also a side-by-side video (keypoints on a blank canvas) and plots to judge the result
@@ -89,6 +100,15 @@ def keypoints(
     refine: RefineOpt = True,
     foot_ik: FootIKOpt = True,
     camera_space: CameraSpaceOpt = False,
+    in_place: InPlaceOpt = False,
+    start: StartOpt = None,
+    end: EndOpt = None,
+    output_fps: Annotated[
+        float | None,
+        typer.Option("--output-fps", metavar="N", help=OUTPUT_FPS_HELP + " --fps is the input's rate here.",
+                     show_default=False, rich_help_panel=EDIT_PANEL),
+    ] = None,
+    tpose_frame: TposeFrameOpt = False,
     weights: WeightsOpt = None,
     threads: ThreadsOpt = None,
     quiet: QuietOpt = False,
@@ -102,7 +122,9 @@ def keypoints(
     from .. import pipeline as P
 
     quiet, debug = effective_flags(quiet, debug)
-    options = pipeline_options(height, focal, units, foot_ik, camera_space)
+    edits = ExportEdits(start_s=start, end_s=end, fps=output_fps, in_place=in_place, tpose_frame=tpose_frame,
+                         fps_option="--output-fps")
+    options = pipeline_options(height, focal, units, foot_ik, camera_space, edits)
     if not fps > 0:
         raise CliError(f"--fps must be positive, got {fps:g}")
     size = P.parse_image_size(image_size) if image_size is not None else None

@@ -8,19 +8,27 @@ from typing import Annotated
 
 import typer
 
+from model.motion_edit import ExportEdits
+
 from ..errors import CliError
 from ..progress import Reporter
 from . import (
     PERSON_HELP,
     CameraSpaceOpt,
+    EDIT_PANEL,
+    OUTPUT_FPS_HELP,
     DebugOpt,
+    EndOpt,
     FocalOpt,
     FootIKOpt,
     HeightOpt,
+    InPlaceOpt,
     OutputOpt,
     QuietOpt,
     RefineOpt,
+    StartOpt,
     ThreadsOpt,
+    TposeFrameOpt,
     Units,
     UnitsOpt,
     WeightsOpt,
@@ -78,6 +86,9 @@ EPILOG = """\
   [green]motionet video dance.mp4 -o dance.bvh --preview check.mp4 --plots plots/[/]
       also a side-by-side video and plots to judge the result
 
+  [green]motionet video walk.mp4 -o walk_cycle.bvh --in-place --start 1.5 --end 4 --fps 60 --tpose-frame[/]
+      a game-ready cycle: walk on the spot, 1.5-4 s only, resampled to 60 fps, T-pose first
+
   [green]motionet video long_take.mp4 -o take.bvh --detect-fps 15[/]
       detect on every 2nd frame of a 30 fps video (about twice as fast), interpolate the rest
 """
@@ -130,6 +141,15 @@ def video(
     refine: RefineOpt = True,
     foot_ik: FootIKOpt = True,
     camera_space: CameraSpaceOpt = False,
+    in_place: InPlaceOpt = False,
+    start: StartOpt = None,
+    end: EndOpt = None,
+    fps: Annotated[
+        float | None,
+        typer.Option("--fps", "--output-fps", metavar="N", help=OUTPUT_FPS_HELP, show_default=False,
+                     rich_help_panel=EDIT_PANEL),
+    ] = None,
+    tpose_frame: TposeFrameOpt = False,
     weights: WeightsOpt = None,
     threads: ThreadsOpt = None,
     quiet: QuietOpt = False,
@@ -143,7 +163,8 @@ def video(
 
     quiet, debug = effective_flags(quiet, debug)
     # Cheap checks first: option values, then inputs, then every output path.
-    options = pipeline_options(height, focal, units, foot_ik, camera_space)
+    edits = ExportEdits(start_s=start, end_s=end, fps=fps, in_place=in_place, tpose_frame=tpose_frame)
+    options = pipeline_options(height, focal, units, foot_ik, camera_space, edits)
     check_person(person)
     check_threads(threads)
     if detect_fps is not None and not detect_fps > 0:
@@ -155,6 +176,8 @@ def video(
     check_input_file(detector_model, "--detector-model")
     check_input_file(weights, "--weights")
     infos = [P.check_video(p) for p in inputs]
+    for info in infos:  # the container's length, before minutes of detection (again on the frames read)
+        P.check_clip_edits(edits, int(getattr(info, "frame_count", 0) or 0), float(info.fps), info.path)
     jobs = P.plan_jobs(inputs, output, keypoints_dir=save_keypoints, preview=preview, plots_dir=plots)
     P.set_threads(threads)
 

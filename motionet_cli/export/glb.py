@@ -9,7 +9,13 @@ Layout:
   a minimal mesh bound to it: one thin tetrahedron per bone, rigidly weighted to the bone's
   parent joint. Importers such as Unreal's and Unity's only build a skeleton for a skinned mesh,
   and the sticks make the motion visible in any viewer.
-- One animation: the root's translation plus every joint's rotation, LINEAR, time = frame / fps.
+- One animation: the root's translation plus every joint's rotation, LINEAR, time = frame / fps
+  seconds, computed in float64 and stored as the nearest float32, so `time * fps` is a whole
+  frame number to within 1e-5 frames: an importer set to the clip's rate puts every key on a
+  frame. glTF has no frame rate, so the animation's `extras` carry `{"fps", "frames"}`, and
+  importers with a rate of their own resample: Blender imports at its scene rate (24 fps by
+  default), keys then land between frames (0, 0.8, 1.6, ... for 30 fps) at the right seconds;
+  set the scene to the clip's rate before importing to get one key per frame (README).
   glTF quaternions are (x, y, z, w); signs are made continuous so slerp takes the short way.
 - One buffer, every bufferView 4-byte aligned.
 """
@@ -142,7 +148,8 @@ def build_gltf(motion: Motion) -> G.GLTF2:
                                                output=blob.add(xyzw, G.FLOAT, G.VEC4)))
             channels.append(G.AnimationChannel(sampler=len(samplers) - 1,
                                                target=G.AnimationChannelTarget(node=j, path=G.ROTATION)))
-        animations.append(G.Animation(name="motion", samplers=samplers, channels=channels))
+        animations.append(G.Animation(name="motion", samplers=samplers, channels=channels,
+                                      extras={"fps": float(motion.fps), "frames": T}))
 
     gltf = G.GLTF2(
         asset=G.Asset(version="2.0", generator=f"motionet {__version__}"),
