@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from blender_shims import BLENDER_PREAMBLE
 
 from model import quaternion as Q
 from model import skeleton as S
@@ -30,20 +31,7 @@ pytestmark = pytest.mark.skipif(BLENDER is None, reason="blender is not installe
 BONES = np.array([0.11, 0.44, 0.41, 0.24, 0.26, 0.11, 0.19, 0.17, 0.29, 0.25])  # m
 FPS = 30
 
-SCRIPT = r'''
-import builtins, json, sys
-_open = builtins.open
-def _open_without_u(file, mode="r", *args, **kwargs):
-    return _open(file, mode.replace("U", ""), *args, **kwargs)
-builtins.open = _open_without_u
-import bpy
-try:
-    import numpy
-    if not hasattr(numpy, "bool"):
-        numpy.bool = bool
-except ImportError:
-    pass
-src, out, kind, scale, frames, fps = sys.argv[sys.argv.index("--") + 1:]
+SCRIPT = BLENDER_PREAMBLE + r'''src, out, kind, scale, frames, fps = sys.argv[sys.argv.index("--") + 1:]
 frames, fps, scale = int(frames), int(fps), float(scale)
 bpy.ops.wm.read_factory_settings(use_empty=True)
 scene = bpy.context.scene

@@ -157,7 +157,10 @@ def bvh_text(motion: Motion, units: str = "cm", rotation_order: str = "ZXY") -> 
     )
     lines.append("MOTION")
     lines.append(f"Frames: {T}")
-    lines.append(f"Frame Time: {1.0 / motion.fps:.8f}")
+    # 12 decimals: Blender's importer (Update Scene FPS) sets fps = round(1 / frame time) and
+    # fps_base = fps * frame time, a float32; 8 decimals left 60 fps as 59.99998 (fps_base
+    # 1.0000002), 12 make fps_base exactly 1 at every common rate.
+    lines.append(f"Frame Time: {1.0 / motion.fps:.12f}")
     for row in frames:
         lines.append(" ".join(_fmt(row)))
     return "\n".join(lines) + "\n"
