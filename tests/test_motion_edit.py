@@ -304,3 +304,23 @@ def test_keypoints_output_fps_error_names_its_option(tmp_path, capsys, monkeypat
     code, _, err = run(capsys, "--quiet", "keypoints", folder, "-o", tmp_path / "a.bvh", "--fps", "30",
                        "--start", "1")  # 5 frames at 30 fps last 0.17 s
     assert code == 2 and "--start 1 s is beyond the clip" in err and str(folder) in err, err
+
+
+def test_preview_shows_the_whole_estimate_frame_for_frame_with_the_input(tmp_path, capsys, monkeypatch):
+    """--preview lays the 3D skeleton beside the input frames, so it renders the estimate before
+    the export options: every input frame, while the BVH holds only the trimmed, resampled clip."""
+    import cv2
+
+    install_fake_video_stack(monkeypatch, FakePredictor())
+    folder = write_openpose_folder(tmp_path / "kp", 12)
+    out, preview = tmp_path / "a.bvh", tmp_path / "check.mp4"
+    code, _, err = run(capsys, "--quiet", "keypoints", folder, "-o", out, "--fps", "20", "--start", "0.2",
+                       "--end", "0.5", "--output-fps", "10", "--preview", preview)
+    assert code == 0, err
+    assert bvhio_read(out)[0] == 3  # input frames 4, 6, 8 of 4..9
+    cap = cv2.VideoCapture(str(preview))
+    count = 0
+    while cap.read()[0]:
+        count += 1
+    cap.release()
+    assert count == 12
