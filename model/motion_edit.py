@@ -55,12 +55,6 @@ class ExportEdits:
     tpose_frame: bool = False
     fps_option: str = field(default="--fps", compare=False)
 
-    @property
-    def any(self) -> bool:
-        """Whether any option changes the motion."""
-        return (self.start_s is not None or self.end_s is not None or self.fps is not None
-                or self.in_place or self.tpose_frame)
-
 
 @dataclass(frozen=True)
 class EditReport:
