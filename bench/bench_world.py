@@ -4,14 +4,14 @@ today's path against its parts, in one run, so the gain of each part shows.
 Variants (all with the shipped MotioNet weights and the 2D fit):
 - before: the network on the keypoints as the camera saw them, no gravity estimate (world up
   from the foot contacts, else the camera's up axis) -- the behaviour before issue 18;
-- virtual camera: the network in a virtual camera that looks at the performer, no gravity;
-- virtual camera + gravity: with the network's contacts only;
-- virtual camera + gravity + motion contacts: what `motionet video` does now (contacts also
-  where a foot stays still on the floor, `postprocess.contacts`);
+- virtual: MotioNet in a virtual camera that looks at the performer, no gravity;
+- virtual+gravity, gravity: with the gravity estimate, the network's contacts only;
+- gravity+contacts: what `motionet video` does now (no virtual camera for MotioNet, contacts
+  also where a foot stays still on the floor, `postprocess.contacts`);
 - oracle gravity: the true world up (not available to users): the pose's own share of the error.
 
     python bench/bench_world.py --val ../shared/data/mocap/val --cache cache/mocap \\
-        [--gravity weights/gravity_default.pt] [--max-clips N] [--noisy] --json bench/results/world.json
+        [--gravity weights/gravity_default.pt] [--every N] [--max-clips N] [--noisy] --json bench/results/world.json
 """
 
 from __future__ import annotations
@@ -35,19 +35,22 @@ def main() -> None:
     ap.add_argument("--weights", default=None)
     ap.add_argument("--gravity", default="weights/gravity_default.pt")
     ap.add_argument("--max-clips", type=int, default=0)
+    ap.add_argument("--every", type=int, default=1, help="take every N-th clip (a spread subset)")
     ap.add_argument("--noisy", action="store_true", help="simulated detector noise instead of clean 2D")
-    ap.add_argument("--variants", default="before,virtual,virtual+gravity,virtual+gravity+contacts,oracle")
+    ap.add_argument("--variants", default="before,gravity,gravity+contacts,oracle")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     lib = build_library([Path(a.val)], cache_dir=Path(a.cache) if a.cache else None)
+    clips = lib.clips[:: a.every]
     if a.max_clips:
-        lib = MotionLibrary(clips=tuple(lib.clips[: a.max_clips]))
+        clips = clips[: a.max_clips]
+    lib = MotionLibrary(clips=tuple(clips))
     results = {"cpu": cpu_name(), "clips": len(lib.clips), "frames": lib.num_frames, "clean": not a.noisy,
                "gravity_weights": a.gravity, "variants": {}}
     for name in a.variants.split(","):
         pred = load_predictor(Path(a.weights) if a.weights else None, gravity_weights=None)
         pred.gravity = load_gravity(Path(a.gravity)) if "gravity" in name else None
-        pred.rectify = name != "before"
+        pred.rectify = name.startswith("virtual")
         t0 = time.perf_counter()
         m = evaluate_world(lib, pred, clean=not a.noisy, oracle_gravity=name == "oracle",
                            motion_contacts=name.endswith("contacts") or name == "oracle")

@@ -35,6 +35,7 @@ class GravityTrainConfig:
     checkpoint_every: int = 250
     seed: int = 0
     cameras: C.CameraRanges = C.WIDE_CAMERAS
+    hold_probability: float = 0.25  # share of still windows (`SamplerConfig.hold_probability`)
 
 
 def rectified(batch: Batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -51,11 +52,12 @@ def rectified(batch: Batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
             torch.tensor(out_up, dtype=torch.float32))
 
 
-def _sampler(library: MotionLibrary, cameras: C.CameraRanges, seed: int, evaluation: bool = False) -> Sampler:
+def _sampler(library: MotionLibrary, cameras: C.CameraRanges, seed: int, evaluation: bool = False,
+             hold_probability: float = 0.0) -> Sampler:
     if evaluation:  # fixed, unaugmented skeletons: each clip as recorded
         cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0, camera=cameras)
     else:
-        cfg = SamplerConfig(camera=cameras)
+        cfg = SamplerConfig(camera=cameras, hold_probability=hold_probability)
     return Sampler(library, cfg, seed=seed)
 
 
@@ -99,11 +101,12 @@ def score(net: GravityNet, library: MotionLibrary, cameras: C.CameraRanges = C.W
 
 def train(library: MotionLibrary, out: Path, config: GravityTrainConfig = GravityTrainConfig(),
           net_config: GravityConfig = GravityConfig(), resume: bool = False,
-          val_library: MotionLibrary | None = None, log=print) -> GravityNet:
-    """Train (or `resume`) a gravity network; checkpoints in `out`. Returns the trained net."""
+          val_library: MotionLibrary | None = None, log=print, init_from: Path | None = None) -> GravityNet:
+    """Train (or `resume`) a gravity network; checkpoints in `out`. Returns the trained net.
+    init_from: start from these gravity weights (fine-tune; fresh optimiser and schedule)."""
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(config.seed)
-    sampler = _sampler(library, config.cameras, config.seed)
+    sampler = _sampler(library, config.cameras, config.seed, hold_probability=config.hold_probability)
     net = GravityNet(net_config)
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=1e-4)
     step, elapsed = 0, 0.0
@@ -115,6 +118,11 @@ def train(library: MotionLibrary, out: Path, config: GravityTrainConfig = Gravit
         sampler.load_state_dict(state["sampler"])
         step, elapsed = int(state["step"]), float(state["elapsed"])
         log(f"resumed at step {step} ({elapsed / 60:.1f} min)")
+    elif init_from is not None:
+        from .gravity import load_gravity
+
+        net.load_state_dict(load_gravity(init_from).state_dict())
+        log(f"starting from {init_from}")
     else:
         fit_feature_statistics(net, sampler)
 
@@ -151,6 +159,7 @@ def train(library: MotionLibrary, out: Path, config: GravityTrainConfig = Gravit
     save_checkpoint()
     net.eval()
     metadata = {"steps": step, "minutes": elapsed / 60, "cameras": repr(config.cameras),
+                "hold_probability": config.hold_probability, "init_from": str(init_from) if init_from else None,
                 "training_clips": len(library.clips), "training_frames": library.num_frames}
     if val_library is not None:
         metadata["validation"] = score(net, val_library)
@@ -174,14 +183,17 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--init-from", default=None, help="start from these gravity weights")
+    ap.add_argument("--hold-probability", type=float, default=GravityTrainConfig.hold_probability)
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
     cache = Path(a.cache) if a.cache else None
     lib = build_library([Path(p) for p in a.data], cache_dir=cache)
     val = build_library([Path(p) for p in a.val], cache_dir=cache) if a.val else None
-    cfg = GravityTrainConfig(steps=a.steps, batch_size=a.batch_size, lr=a.lr, minutes=a.minutes, seed=a.seed)
+    cfg = GravityTrainConfig(steps=a.steps, batch_size=a.batch_size, lr=a.lr, minutes=a.minutes, seed=a.seed,
+                             hold_probability=a.hold_probability)
     train(lib, Path(a.out), cfg, GravityConfig(channels=a.channels), resume=a.resume, val_library=val,
-          log=lambda s: print(s, flush=True))
+          log=lambda s: print(s, flush=True), init_from=Path(a.init_from) if a.init_from else None)
 
 
 if __name__ == "__main__":

@@ -104,7 +104,11 @@ class Predictor:
         (`last_gravity`), which world alignment uses when the feet give no floor."""
         self.net = net.eval()
         self.gravity = gravity
-        self.rectify = True  # run the network in a virtual camera that looks at the performer
+        # Run MotioNet in a virtual camera that looks at the performer (the gravity network
+        # always does). Off by default: on the validation subjects with the widened cameras it
+        # measured no gain in torso lean (19.4 against 19.2 degrees) and 2 mm more P-MPJPE
+        # (bench/bench_world.py, variant "virtual").
+        self.rectify = False
         self.last_gravity: GravityEstimate | None = None  # the latest clip's, camera frame
         self.flip_average = flip_average
         self.refine = refine
@@ -218,9 +222,9 @@ class Predictor:
         """Camera-frame Motion (X right, Y up, Z toward the viewer; metres, stature `height_m`)
         at the keypoints' frame rate, one frame per input frame.
 
-        The network runs in a virtual camera turned to look straight at the performer
-        (`camera.rectify_to_subject`), as in training, and the result is turned back into the
-        real camera: an off-centre performer is then not tilted by the angle of its ray."""
+        With `rectify` the network runs in a virtual camera turned to look straight at the
+        performer (`camera.rectify_to_subject`) and the result is turned back into the real
+        camera; `last_gravity` is the clip's world up when a gravity network is loaded."""
         if kp.num_frames == 0:
             raise InputError("no frames to process", kp.source or None)
         pts = np.asarray(kp.points, dtype=np.float64)

@@ -35,6 +35,9 @@ class SamplerConfig:
     # loses joints to occlusion and frame edges far more often, so training uses at least this.
     missing_floor: float = 0.03
     camera: C.CameraRanges = C.CameraRanges()
+    # Share of samples that hold one random frame of their window still (standing, balancing,
+    # waiting: motion gives no cue then). 0 draws no random number, keeping older streams.
+    hold_probability: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -130,6 +133,9 @@ class Sampler:
     def _prepare(self, clip: LibraryClip, window: slice):
         """One sample's rotations, root (units), contacts, bones (units) and metres per unit."""
         rot, root, con = clip.rotations[window], clip.root_positions[window], clip.contacts[window]
+        if self.config.hold_probability > 0 and self.rng.random() < self.config.hold_probability:
+            k = int(self.rng.integers(rot.shape[0]))
+            rot, root, con = (np.repeat(a[k:k + 1], a.shape[0], axis=0) for a in (rot, root, con))
         b = self._skeleton(clip)
         # Re-posing on other legs: the root height and stride scale with leg length.
         leg_ratio = (b[1] + b[2]) / float(clip.bones[1] + clip.bones[2])

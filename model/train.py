@@ -68,6 +68,9 @@ class TrainConfig:
     # on time on any machine. `epochs` is then an upper bound.
     minutes: float | None = None
     cache_dir: str | None = None
+    # Random training cameras: "default" (elevation -10..30 degrees, roll ~4, performer on the
+    # optical axis) or "wide" (`camera.WIDE_CAMERAS`: what people film with, issue 18).
+    cameras: str = "default"
     weights: L.LossWeights = field(default_factory=L.LossWeights)
 
     def to_dict(self) -> dict:
@@ -187,6 +190,16 @@ def val_mpjpe_mm(net: nn.Module, batch: Batch) -> float:
 
 
 class Trainer:
+    @staticmethod
+    def sampler_config(config: TrainConfig) -> SamplerConfig:
+        """The training samples' configuration: the default one, with the chosen cameras."""
+        from . import camera as C
+
+        cams = {"default": C.CameraRanges(), "wide": C.WIDE_CAMERAS}
+        if config.cameras not in cams:
+            raise InputError(f"unknown training cameras {config.cameras!r} (use one of: {', '.join(cams)})")
+        return SamplerConfig(camera=cams[config.cameras])
+
     def __init__(self, config: TrainConfig, reporter: Reporter | None = None,
                  library: MotionLibrary | None = None, val_library: MotionLibrary | None = None):
         if config.precision not in PRECISIONS:
@@ -205,7 +218,7 @@ class Trainer:
             self.val_library = build_library([Path(p) for p in config.val], fps=config.fps, cache_dir=cache)
         torch.manual_seed(config.seed + self.rank)
         random.seed(config.seed + self.rank)
-        self.sampler = Sampler(self.library, SamplerConfig(), seed=config.seed * 1000 + self.rank)
+        self.sampler = Sampler(self.library, self.sampler_config(config), seed=config.seed * 1000 + self.rank)
         self.net = MotioNet(config.network_config())
         self.disc = RotationDiscriminator(config.network_config())
         self.opt_g = torch.optim.Adam(self.net.parameters(), lr=config.lr, betas=(0.9, 0.999))
@@ -280,7 +293,7 @@ class Trainer:
             # (they would draw the same samples as rank 0 and waste their compute), so they
             # reseed from (seed, rank, step): exact resume for rank 0, deterministic for the rest.
             derived = (self.cfg.seed * 1000 + self.rank) * 1_000_003 + self.step
-            self.sampler = Sampler(self.library, SamplerConfig(), seed=derived)
+            self.sampler = Sampler(self.library, self.sampler_config(self.config), seed=derived)
             torch.manual_seed(derived)
             random.seed(derived)
 

@@ -15,7 +15,7 @@ from .pipeline import PipelineResult
 # model.postprocess.world.GroundMethod -> words
 _GROUND_METHODS = {
     "plane": "up from the floor fitted to the foot contacts",
-    "line": "up from a line of foot contacts and the estimated gravity",
+    "line": "up from a line of foot contacts and the camera's up axis",
     "gravity": "up from the estimated gravity",
     "camera_up": "[yellow]no gravity estimate and too few foot contacts: up is the camera's up axis[/]",
 }
@@ -92,6 +92,9 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
     if r.world_aligned:
         method = getattr(r.world_alignment, "ground_method", None)
         how = _GROUND_METHODS.get(method, method)
+        if method == "gravity":
+            used = getattr(r.world_alignment, "contact_frames_used", 0)
+            how += ", level from the foot contacts" if used else ", level from the lowest ankle (no contacts)"
         rows.append(("space", "world, floor at y = 0" + (f" ({how})" if how else "")))
         gravity = getattr(r.world_alignment, "gravity", None)
         if gravity is not None:

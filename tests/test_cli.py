@@ -170,6 +170,7 @@ def test_detector_counts_must_be_positive(tmp_path, capsys, predictor, option):
     (["--dropout", "1.5"], "--dropout"),
     (["--ema", "1"], "--ema"),
     (["--precision", "fp16"], "--precision"),
+    (["--cameras", "fisheye"], "--cameras"),
     (["--minutes", "0"], "--minutes"),
     (["--init-from", "{tmp}/missing.pt"], "missing.pt"),
     (["--processes", "0"], "--processes"),

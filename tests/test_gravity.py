@@ -120,3 +120,15 @@ def test_estimate_from_up_reports_pitch_and_roll():
     est = GravityEstimate.from_up(np.array([0.0, np.cos(np.deg2rad(30)), np.sin(np.deg2rad(30))]) * 3.0)
     assert est.pitch_deg == pytest.approx(30.0) and est.roll_deg == pytest.approx(0.0, abs=1e-9)
     assert np.linalg.norm(est.up) == pytest.approx(1.0)
+
+
+def test_hold_probability_gives_still_windows():
+    """hold_probability 1: every window is one frame held still (the 2D does not change); 0:
+    the walk moves."""
+    from model.sampler import Sampler, SamplerConfig
+
+    lib = walking_library(clips=2, frames=80)
+    held = Sampler(lib, SamplerConfig(hold_probability=1.0), seed=0).sample(4, frames=30, clean=True)
+    assert torch.allclose(held.uv, held.uv[:, :1].expand_as(held.uv), atol=1e-6)
+    moving = Sampler(lib, SamplerConfig(), seed=0).sample(4, frames=30, clean=True)
+    assert not torch.allclose(moving.uv, moving.uv[:, :1].expand_as(moving.uv), atol=1e-3)

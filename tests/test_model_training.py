@@ -183,6 +183,20 @@ def test_bf16_training_keeps_fp32_weights_in_its_checkpoints(tmp_path, library):
         Trainer(TrainConfig(data=(), out=str(tmp_path), precision="fp16", **SMALL), library=library)
 
 
+def test_wide_cameras_reach_the_training_samples(tmp_path, library):
+    """--cameras wide: the training sampler draws pitches up to 60 degrees and off-centre views;
+    the default keeps the old ranges; an unknown name is refused."""
+    from model import camera as C
+
+    for name, top in (("wide", 50.0), ("default", 31.0)):
+        trainer = Trainer(TrainConfig(data=(), out=str(tmp_path / name), cameras=name, **SMALL), library=library)
+        batch = trainer.sampler.sample(64)
+        pitch, _ = C.pitch_roll_deg(batch.up.numpy())
+        assert (pitch.max() > top) == (name == "wide")
+    with pytest.raises(InputError, match="training cameras"):
+        Trainer(TrainConfig(data=(), out=str(tmp_path / "x"), cameras="fisheye", **SMALL), library=library)
+
+
 def test_generator_scores_pass_the_same_gradient_to_rotations_and_none_to_d(tmp_path, library):
     trainer = Trainer(TrainConfig(data=(), out=str(tmp_path), **SMALL), library=library)
     quats = Q.qnormalize(torch.randn(3, 20, 12, 4)).requires_grad_()

@@ -320,12 +320,12 @@ def test_summary_says_where_world_up_came_from():
     align = replace(WorldAlignment.identity(), ground_method="gravity", gravity=GravityEstimate.from_up(up))
     report = replace(_result().report, world_alignment=align, contact_report=ContactReport(40, 25))
     rows = dict(summary_rows(_result(report=report)))
-    assert rows["space"] == "world, floor at y = 0 (up from the estimated gravity)"
+    assert rows["space"] == "world, floor at y = 0 (up from the estimated gravity, level from the lowest ankle (no contacts))"
     assert rows["camera (estimated)"] == "pitch +35.0° (+ looks down), roll +0.0°"
     assert rows["foot contacts"].startswith("40 (frame, foot) from the network, 25 added")
-    align = replace(align, ground_method="plane", floor_gravity_angle_deg=3.25)
+    align = replace(align, contact_frames_used=12, floor_gravity_angle_deg=3.25)
     rows = dict(summary_rows(_result(report=replace(report, world_alignment=align))))
-    assert "floor fitted to the foot contacts" in rows["space"]
+    assert rows["space"].endswith("(up from the estimated gravity, level from the foot contacts)")
     assert rows["camera (estimated)"].endswith("floor plane 3.2° from it")
     align = replace(WorldAlignment.identity(), ground_method="camera_up")
     rows = dict(summary_rows(_result(report=replace(report, world_alignment=align))))

@@ -187,24 +187,19 @@ def test_no_contacts_uses_the_gravity_estimate_not_the_camera_axis():
     assert d["gravity"]["pitch_deg"] == pytest.approx(17.0 * np.cos(np.deg2rad(6.0)), abs=0.6)
 
 
-def test_floor_that_agrees_with_gravity_is_used():
+def test_with_gravity_the_floor_sets_only_the_level():
+    """A floor fitted 4 or 15 degrees away from the gravity estimate: gravity sets up (the
+    floor's angle to it is reported), the contacts still set the floor's height, so the contact
+    ankles stand at the standing ankle height on average."""
     world = world_walk()
     cam = to_camera(world)
-    out, align = to_world(cam, gravity=_gravity_from(CAM_ROT, tilt_deg=4.0))
-    assert align.ground_method == "plane"
-    assert align.floor_gravity_angle_deg == pytest.approx(4.0, abs=0.1)
+    for tilt in (4.0, 15.0):
+        wrong = _gravity_from(CAM_ROT, tilt_deg=tilt)
+        out, align = to_world(cam, gravity=wrong)
+        assert align.ground_method == "gravity"
+        assert align.floor_gravity_angle_deg == pytest.approx(tilt, abs=0.1)
+        np.testing.assert_allclose(align.ground_normal, wrong.up, atol=1e-12)
+        ankles = out.positions()[:, list(S.FEET), 1][world.contacts > 0.5]
+        assert np.median(ankles) == pytest.approx(ANKLE_H, abs=1e-6)
+    out, align = to_world(cam, gravity=_gravity_from(CAM_ROT))
     np.testing.assert_allclose(out.positions(), world.positions(), atol=1e-6)
-
-
-def test_floor_that_disagrees_with_gravity_loses_but_keeps_its_level():
-    """A floor fitted 15 degrees away from gravity: gravity sets up, the contacts still set the
-    floor's height, so the contact ankles stand at the standing ankle height on average."""
-    world = world_walk()
-    cam = to_camera(world)
-    wrong = _gravity_from(CAM_ROT, tilt_deg=15.0)
-    out, align = to_world(cam, gravity=wrong)
-    assert align.ground_method == "gravity"
-    assert align.floor_gravity_angle_deg == pytest.approx(15.0, abs=0.1)
-    np.testing.assert_allclose(align.ground_normal, wrong.up, atol=1e-12)
-    ankles = out.positions()[:, list(S.FEET), 1][world.contacts > 0.5]
-    assert np.median(ankles) == pytest.approx(ANKLE_H, abs=1e-6)

@@ -22,10 +22,11 @@ from ..motion import Motion, transform_motion
 from .foot_ik import rotations_between
 
 GroundMethod = Literal["plane", "line", "gravity", "camera_up", "identity"]
-# A floor plane fitted to predicted ankles is trusted over the gravity estimate only while the
-# two agree this well: beyond it, one of them is wrong and the fit from a few noisy contacts
-# (a one-legged stance, a short clip) is the likelier culprit. Chosen a priori, not tuned.
-FLOOR_GRAVITY_AGREEMENT_DEG = 10.0
+# With a gravity estimate, world up is the estimate and the contacts set only the floor's level.
+# Measured on the validation subjects with the widened cameras (bench/bench_world.py, 19 clips):
+# even with the *true* gravity, letting a floor plane or line fitted to the predicted ankles
+# override it whenever the two agreed within 10 degrees cost 4.7 degrees of world-up error on
+# average, against 0.0 for gravity alone: the ankles' predicted depths tilt such fits.
 
 _HEAD = S.JOINT_INDEX["head"]
 _FEET = list(S.FEET)
@@ -202,12 +203,11 @@ def to_world(
 ) -> tuple[Motion, WorldAlignment]:
     """Camera-frame Motion -> Y-up world Motion and the transform applied.
 
-    (a) World up. With a `gravity` estimate (the usual case, `model.gravity`): the floor plane
-        fitted to the ankles in contact (`fit_ground`) when it agrees with gravity within
-        FLOOR_GRAVITY_AGREEMENT_DEG, the contact line turned about itself to gravity when the
-        contacts lie along a line, and gravity itself otherwise. Without one: the floor fit,
-        falling back to `camera_up (3,)` (default camera +Y). World up becomes +Y, which removes
-        camera pitch and roll; `WorldAlignment.ground_method` says which evidence was used.
+    (a) World up. With a `gravity` estimate (the usual case, `model.gravity`) it is that
+        estimate; the floor fitted to the ankles in contact (`fit_ground`) only reports its angle
+        to it (`floor_gravity_angle_deg`). Without one: the floor fit, falling back to
+        `camera_up (3,)` (default camera +Y). World up becomes +Y, which removes camera pitch and
+        roll; `WorldAlignment.ground_method` says which evidence was used.
     (b) Y = 0 lies `skeleton.ANKLE_HEIGHT_FRACTION * stature` below the mean contact ankle
         height (the ankle centre sits above the sole). With no contacts at all, the ankle level
         is the 10th percentile over frames of the lower ankle.
@@ -233,7 +233,7 @@ def to_world(
     ankle_level = fit.ankle_height
     used = int(fit.inliers.sum())
     agreement = float(angle_deg(normal, up)) if gravity is not None and method == "plane" else float("nan")
-    if gravity is not None and (method == "camera_up" or agreement > FLOOR_GRAVITY_AGREEMENT_DEG):
+    if gravity is not None:
         normal, method = up, "gravity"
         if used:  # the contacts still say where the floor is, along gravity
             ankle_level = float(np.median(ankles[contact][fit.inliers] @ normal))
