@@ -162,3 +162,33 @@ def test_flip_averaged_prediction_is_exactly_mirror_equivariant(predictor):
     # and it is not what the plain network gives (the random network is not symmetric)
     plain = I.Predictor(predictor.net, flip_average=False, refine=None).predict_normalised(uv, conf)
     assert not np.allclose(plain[1], out[1], atol=1e-3)
+
+
+def test_virtual_camera_turns_an_off_centre_performer_back(predictor):
+    """With `rectify`, keypoints of a performer seen off-centre give the motion of the same
+    performer seen on the optical axis, turned by the camera's turn (exactly: the network only
+    sees the virtual camera), and the gravity estimate turns with it."""
+    from model.gravity import GravityConfig, GravityNet
+
+    rng = np.random.default_rng(3)
+    size, focal = (1920, 1080), 1000.0
+    uv = 0.01 * rng.standard_normal((30, 17, 2)) + np.linspace(-0.15, 0.15, 17)[None, :, None] * [0.3, 1.0]
+    uv -= np.median(uv[:, 0], axis=0)  # the root on the optical axis
+    turn = C.look_at_matrix(np.array([0.3, -0.12, -1.0]))
+    moved = C.rotate_normalised(uv, turn)
+
+    def keypoints(u):
+        px = C.normalised_to_pixels(u, size, focal)
+        return Keypoints2D(np.concatenate([px, np.ones((30, 17, 1))], axis=-1), 30.0, size)
+
+    torch.manual_seed(1)
+    pred = I.Predictor(predictor.net, refine=None, gravity=GravityNet(GravityConfig(channels=8, dilations=(1,))))
+    pred.rectify = True
+    centred = pred.predict(keypoints(uv), focal_px=focal)
+    g_centred = pred.last_gravity.up
+    off = pred.predict(keypoints(moved), focal_px=focal)
+    np.testing.assert_allclose(off.positions(), centred.positions() @ turn.T, atol=1e-3)  # 1 mm (float32)
+    np.testing.assert_allclose(pred.last_gravity.up, turn @ g_centred, atol=1e-4)
+    pred.rectify = False  # the default: the network reads the off-centre keypoints as they are
+    plain = pred.predict(keypoints(moved), focal_px=focal)
+    assert np.abs(plain.positions() - off.positions()).max() > 1e-3
