@@ -111,3 +111,23 @@ def test_overwrite_leaves_only_the_two_files(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["clip.json", "clip.npz"]
     with np.load(tmp_path / "clip.npz") as data:
         assert data["rotations"].shape == (3, S.NUM_JOINTS, 4)
+
+
+def test_world_alignment_is_kept_in_the_json_and_the_arrays(tmp_path):
+    """How the world frame was found travels with the motion: which evidence set up, the
+    estimated pitch and roll, and the gravity vector itself as an array."""
+    from dataclasses import replace
+
+    from model.gravity import GravityEstimate
+    from model.postprocess.world import WorldAlignment
+
+    up = np.array([0.0, np.cos(np.deg2rad(20.0)), np.sin(np.deg2rad(20.0))])
+    align = replace(WorldAlignment.identity(), ground_method="gravity", gravity=GravityEstimate.from_up(up),
+                    contact_frames_used=7)
+    write_npz(make_motion(), tmp_path / "m.npz", world=align.to_dict())
+    meta = json.loads((tmp_path / "m.json").read_text())
+    assert meta["world"]["up_from"] == "gravity" and meta["world"]["contact_samples_used"] == 7
+    assert meta["world"]["gravity"]["pitch_deg"] == pytest.approx(20.0, abs=1e-3)
+    assert meta["world"]["gravity"]["roll_deg"] == pytest.approx(0.0, abs=1e-3)
+    with np.load(tmp_path / "m.npz") as z:
+        np.testing.assert_allclose(z["gravity_up_camera"], up, atol=1e-6)
