@@ -32,7 +32,8 @@ from model.mocap import (
 from model.mocap.bvh import forward_kinematics, parse_hierarchy, parse_motion, split_lines
 from model.mocap.clip import RawClip, infer_unit
 from model.mocap.euler import euler_matrices
-from model.mocap.joint_map import detect_family, head_top_from_eyes
+from model.mocap.joint_map import head_top_from_eyes
+from model.mocap.rig_mapper import map_rig
 
 J = S.JOINT_INDEX
 CMU_UNIT = 0.0254 / 0.45
@@ -531,7 +532,10 @@ def test_mixamo_rig_maps_to_17_joints(tmp_path):
                  "RightForeArm", "RightHand", "Neck", "Head", "HeadTop_End"):
         text = re.sub(rf"\b(ROOT|JOINT) {name}\b", rf"\1 mixamorig:{name}", text)
     clip = read_bvh(write(tmp_path, "mixamo.bvh", text), units="cm")
-    assert detect_family(clip).name == "mixamo"
+    mapping = map_rig(clip).mapping
+    assert mapping.source("left_hip").rig == "mixamorig:LeftUpLeg"
+    assert mapping.source("left_shoulder").rig == "mixamorig:LeftArm"  # the humerus, not the clavicle
+    assert mapping.source("head").rig == "HeadTop_End" or mapping.source("head").rig.endswith("HeadTop_End")
     p = to_skeleton17(clip)[0]
     # hand positions of the T-pose (metres)
     expected = {
@@ -546,13 +550,42 @@ def test_mixamo_rig_maps_to_17_joints(tmp_path):
     np.testing.assert_allclose(toes(clip)[0], [[-0.1, 0.0, 0.15], [0.1, 0.0, 0.15]], atol=1e-6)
 
 
-def test_unknown_rig_lists_unmapped_joints(tmp_path):
+def test_renamed_rig_maps_by_structure_and_non_humanoid_says_what_is_missing(tmp_path):
+    """Names no table knows (LeftShin, RightPaw) map by structure to the same joints; a rig
+    with legs but no arms is refused in one line naming what it lacks."""
+    base = read_bvh(write(tmp_path, "base.bvh", humanoid_bvh(100.0)), units="cm")
     text = humanoid_bvh(100.0).replace("LeftLeg", "LeftShin").replace("RightHand", "RightPaw")
     clip = read_bvh(write(tmp_path, "odd.bvh", text), units="cm")
+    np.testing.assert_allclose(to_skeleton17(clip), to_skeleton17(base), atol=1e-9)
+    assert map_rig(clip).mapping.source("right_wrist").rig == "RightPaw"
+    armless = re.sub(r"JOINT (Left|Right)Arm\b", r"JOINT \1Stub", text)
+    start = armless.index("JOINT LeftStub")
+    armless = armless[:start] + "JOINT LeftStub\n{\nOFFSET 5 0 0\nCHANNELS 3 Zrotation Xrotation Yrotation\nEnd Site\n{\nOFFSET 1 0 0\n}\n}\n" + armless[_block_end(armless, start):]
+    start = armless.index("JOINT RightStub")
+    armless = armless[:start] + "JOINT RightStub\n{\nOFFSET -5 0 0\nCHANNELS 3 Zrotation Xrotation Yrotation\nEnd Site\n{\nOFFSET -1 0 0\n}\n}\n" + armless[_block_end(armless, start):]
     with pytest.raises(InputError) as info:
-        to_skeleton17(clip)
+        to_skeleton17(read_bvh(write(tmp_path, "armless.bvh", _fix_motion(armless)), units="cm"))
     message = str(info.value)
-    assert "odd.bvh" in message and "left_knee <- LeftLeg" in message and "right_wrist <- RightHand" in message
+    assert "armless.bvh" in message and "no pair of arm chains" in message and "\n" not in message
+
+
+def _block_end(text: str, start: int) -> int:
+    """Index just past the closing brace of the joint block starting at `start`."""
+    depth, i = 0, text.index("{", start)
+    while True:
+        depth += {"{": 1, "}": -1}.get(text[i], 0)
+        i += 1
+        if depth == 0:
+            return i
+
+
+def _fix_motion(text: str) -> str:
+    """Rewrite the MOTION lines of a hand-edited BVH to zeros for its new channel count."""
+    head, motion = text.split("MOTION", 1)
+    channels = sum(int(n) for n in re.findall(r"CHANNELS (\d+)", head))
+    lines = motion.strip().splitlines()
+    frames = int(lines[0].split()[1])
+    return head + "MOTION\n" + "\n".join(lines[:2] + [" ".join(["0"] * channels)] * frames) + "\n"
 
 
 def cmu_like_asf() -> tuple[str, dict[str, np.ndarray]]:
@@ -590,7 +623,9 @@ def test_acclaim_map_uses_bone_starts_and_ends(tmp_path):
     bone_names = [b.name for b in skeleton.bones]
     amc = ["1", "root 0 16 0 0 0 0"] + [f"{n} 0 0 0" for n in bone_names]
     clip = read_amc(write(tmp_path, "cmu_01.amc", "\n".join(amc) + "\n"), skeleton, fps=120)
-    assert detect_family(clip).name == "acclaim"
+    mapping = map_rig(clip).mapping
+    # Acclaim joints sit at bone ends: the hip is the end of lhipjoint, the knee of lfemur
+    assert (mapping.source("left_hip").rig, mapping.source("left_knee").rig) == ("lhipjoint", "lfemur")
     p = to_skeleton17(clip)[0] / CMU_UNIT
     start = lambda bone: ends[skeleton.bone(bone).parent]
     checks = {

@@ -2,7 +2,8 @@
 skeleton.
 
     clip = read_mocap(path)            # RawClip: (T, J, 3) metres, Y-up, the file's own joints
-    joints17 = to_skeleton17(clip)     # (T, 17, 3) metres, model.skeleton order
+    mapped = map_rig(clip)             # MappedClip: (T, 17, 3) metres, model.skeleton order,
+                                       # with the RigMapping found (units, up axis, sources)
 
 Frame rate: `fps` argument, else the `fps` column of the nearest `manifest.csv` above the file
 that lists it (the project's mocap manifest is authoritative: some headers are wrong and AMC
@@ -20,12 +21,13 @@ from model.errors import InputError
 from model.mocap.asf_amc import AsfSkeleton, read_amc, read_asf, rest_clip
 from model.mocap.bvh import read_bvh
 from model.mocap.clip import RawClip
-from model.mocap.joint_map import FAMILIES, RigFamily, detect_family, to_skeleton17, toes
+from model.mocap.joint_map import to_skeleton17, toes
+from model.mocap.rig_mapper import JointMap, MappedClip, NotHumanoid, RigMapping, map_rig, read_joint_map
 
 __all__ = [
-    "AsfSkeleton", "FAMILIES", "ManifestEntry", "RawClip", "RigFamily", "detect_family",
-    "find_asf", "manifest_fps", "read_amc", "read_asf", "read_bvh", "read_manifest", "read_mocap",
-    "rest_clip", "to_skeleton17", "toes",
+    "AsfSkeleton", "JointMap", "ManifestEntry", "MappedClip", "NotHumanoid", "RawClip", "RigMapping",
+    "find_asf", "manifest_fps", "map_rig", "read_amc", "read_asf", "read_bvh", "read_joint_map",
+    "read_manifest", "read_mocap", "rest_clip", "to_skeleton17", "toes",
 ]
 
 MANIFEST_NAME = "manifest.csv"

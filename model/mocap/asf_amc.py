@@ -443,13 +443,15 @@ def _clip(skeleton: AsfSkeleton, positions: np.ndarray, path: Path, fps: float) 
     names = ("root",) + tuple(b.name for b in skeleton.bones)
     index = {n: i for i, n in enumerate(names)}
     parents = (-1,) + tuple(index[b.parent] for b in skeleton.bones)
+    rotation = up_rotation(positions, names)
     with np.errstate(over="ignore", invalid="ignore"):
-        positions = (positions @ up_rotation(positions, names).T) * skeleton.metres_per_unit
+        positions = (positions @ rotation.T) * skeleton.metres_per_unit
     bad = ~np.isfinite(positions).all(axis=(1, 2))
     if bad.any():  # every value is finite, but lengths + translations exceed the float range
         raise InputError(f"frame {int(np.argmax(bad)) + 1}: joint positions overflow (values too large)", path)
     return RawClip(joint_names=names, parents=parents, positions=positions,
-                   fps=float(fps), path=path, source="asf/amc")
+                   fps=float(fps), path=path, source="asf/amc",
+                   metres_per_unit=skeleton.metres_per_unit, world_rotation=rotation)
 
 
 def rest_clip(skeleton: AsfSkeleton) -> RawClip:

@@ -347,7 +347,8 @@ def read_bvh(path: str | Path, fps: float | None = None, units: str | None = Non
         t = int(np.argmax(bad))
         rows = [n for n, text in enumerate(lines[motion_index + 1:], start=motion_index + 2) if text.strip()][2:]
         raise InputError(f"frame {t + 1}: joint positions overflow (values too large)", path, rows[t])
-    positions = positions @ up_rotation(positions, hierarchy.names).T
+    rotation = up_rotation(positions, hierarchy.names)
+    positions = positions @ rotation.T
     if units is None:
         _, factor = infer_unit(positions)
     else:
@@ -362,4 +363,7 @@ def read_bvh(path: str | Path, fps: float | None = None, units: str | None = Non
         fps=float(fps),
         path=path,
         source="bvh",
+        metres_per_unit=factor,
+        unit_inferred=units is None,
+        world_rotation=rotation,
     )

@@ -7,7 +7,7 @@ World convention (the project's): right-handed, Y up, metres. Readers convert to
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +21,11 @@ class RawClip:
     parents: (J,) index of each joint's parent, -1 for the root; parents precede children.
     positions: (T, J, 3) float64 metres, right-handed Y-up world.
     fps: frames per second; path: the file read; source: short format tag ("bvh", "asf/amc").
+    metres_per_unit: the factor the reader applied to the file's lengths; unit_inferred: whether
+    that factor was guessed from the clip's height (BVH has no unit field) rather than declared
+    by the file (ASF `:units`) or the caller, so the rig mapper may revise it from bone lengths.
+    world_rotation: (3, 3) the proper rotation the reader applied to the file's axes to make it
+    Y-up (row 1 is the file axis that became up).
     """
 
     joint_names: tuple[str, ...]
@@ -29,6 +34,9 @@ class RawClip:
     fps: float
     path: Path
     source: str
+    metres_per_unit: float = 1.0
+    unit_inferred: bool = False
+    world_rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
 
     @property
     def num_frames(self) -> int:
@@ -59,6 +67,18 @@ _TO_Y_UP: dict[tuple[int, int], np.ndarray] = {
     (0, 1): np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1]], float),  # +90 deg about Z: X -> Y
     (0, -1): np.array([[0, 1, 0], [-1, 0, 0], [0, 0, 1]], float),  # -90 deg about Z: -X -> Y
 }
+
+
+def axis_label(rotation: np.ndarray) -> str:
+    """The file axis a Y-up rotation `(3, 3)` turned into +Y, as "+Y", "-Z", ... (row 1)."""
+    row = np.asarray(rotation)[1]
+    axis = int(np.argmax(np.abs(row)))
+    return ("+" if row[axis] > 0 else "-") + "XYZ"[axis]
+
+
+def to_y_up(axis: int, sign: int) -> np.ndarray:
+    """The proper rotation `(3, 3)` taking world axis `axis` (0, 1, 2) with `sign` (+-1) onto +Y."""
+    return _TO_Y_UP[(axis, sign)]
 
 
 def sample_frames(num_frames: int, count: int = 32) -> np.ndarray:
