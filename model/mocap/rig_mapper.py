@@ -13,7 +13,7 @@ iClone stores offsets in rotated bone frames, its rest pose is not human-shaped)
 1. Collapse joints that sit on their parent (zero-length helpers such as CMU's `LHipJoint` or
    CC_Base's `FacialBone`, zero-length End Sites) into one node: `_Graph`.
 2. Limb chains: from a node, follow the child with the largest subtree (a twist bone or a decoy
-   leaf loses to the real limb; ties go to the shorter bone). A limb is two consecutive long
+   leaf loses to the real limb; ties go to the child reaching farthest). A limb is two consecutive long
    bones: the pair of consecutive segments whose shorter one is longest (thigh + shank;
    upper arm + forearm). Two sibling subtrees whose limbs agree to 20 % are a mirror pair.
 3. Legs = the mirror pair with the longest limbs; arms = the longest other pair, outside the legs,
@@ -28,7 +28,8 @@ iClone stores offsets in rotated bone frames, its rest pose is not human-shaped)
    `HEAD_LENGTH` x leg. A chain without a skull ends in a tip whose height above the shoulders
    (median, in leg lengths) says what it is: >= 0.20 a head top (neck = the node below it),
    0.09-0.20 a skull base (head extrapolated), lower a neck base or nothing (both estimated
-   `NECK_HEIGHT` and `NECK_HEIGHT + HEAD_LENGTH` above the shoulders along the torso). Measured on
+   `NECK_HEIGHT` and `NECK_HEIGHT + HEAD_LENGTH` above the shoulders, along the chest-to-neck-base
+   direction when there is a neck base (both turn with the chest), else along the torso). Measured on
    the shared clips: skull base 0.13-0.17, head 0.24-0.28, head bone 0.11-0.14 leg lengths.
    Leaves longer than `DECOY_LENGTH` x leg are no body part (HumanIK decoys) and are ignored.
 5. Sides: by geometry when the feet have toes (left = up x forward, forward = ankle to toe),
@@ -74,6 +75,7 @@ FOREARM = 0.245
 NECK_HEIGHT = 0.15  # skull base above the shoulder midpoint, along the torso
 HEAD_LENGTH = 0.12  # skull base to the project's head joint
 HEAD_TOP_MIN, SKULL_BASE_MIN = 0.20, 0.09  # tip heights above the shoulders (see the docstring)
+NECK_BASE_MIN = 0.02  # a lower tip is no neck joint either
 DECOY_LENGTH = 0.45  # a leaf bone longer than this (x leg) is no body part
 TIP_STUB = 0.03  # a last head-chain segment shorter than this (x leg) is an end marker, no bone
 HEAD_AXIS_DEG = 30.0  # a head-top leaf lies within this angle of the neck's axis
@@ -272,34 +274,47 @@ class _Graph:
             p = self.parents[j]
             if self.rep[j] == j and p >= 0:
                 self.kids[self.rep[p]].append(j)
+        self.set_decoy_length(np.inf)
+
+    def set_decoy_length(self, length: float) -> None:
+        """Leaves longer than `length` (metres as read) are decoys: gone from sizes and chains."""
+        self.decoy_length = length
         self.size = {j: 1 for j in self.kids}
         for j in sorted(self.kids, reverse=True):  # parents precede children
             p = self.parents[j]
-            if p >= 0:
+            if p >= 0 and not self._decoy(j):
                 self.size[self.rep[p]] += self.size[j]
-        self.decoy_length = np.inf
+
+    def _decoy(self, j: int) -> bool:
+        return not self.kids[j] and self.lengths[j] > self.decoy_length
 
     def live_kids(self, node: int) -> list[int]:
         """Children of `node`, without leaves too long to be a body part."""
-        return [k for k in self.kids[node] if not (self.size[k] == 1 and self.lengths[k] > self.decoy_length)]
+        return [k for k in self.kids[node] if not self._decoy(k)]
 
     def chain(self, start: int, limit: int = 12) -> list[int]:
         """The main chain from `start` (inclusive): always the child with the largest subtree,
-        ties to the shorter bone."""
+        ties to the one reaching farthest (a hand beats a twist leaf half-way down the forearm)."""
         out = [start]
         while len(out) < limit:
             kids = self.live_kids(out[-1])
             if not kids:
                 break
-            out.append(max(kids, key=lambda k: (self.size[k], -self.lengths[k])))
+            out.append(max(kids, key=lambda k: (self.size[k], self.reach(out[-1], k))))
         return out
+
+    def reach(self, node: int, child: int) -> float:
+        """How far below `node` the subtree of `child` reaches (median distance, metres as read)."""
+        members = list(self.subtree(child))
+        d = np.linalg.norm(self.frames[:, members] - self.frames[:, [node]], axis=-1)  # (K, M)
+        return float(np.median(d, axis=0).max())
 
     def subtree(self, node: int) -> set[int]:
         found, stack = set(), [node]
         while stack:
             n = stack.pop()
             found.add(n)
-            stack.extend(self.kids[n])
+            stack.extend(self.live_kids(n))
         return found
 
     def distance(self, a: int, b: int) -> float:
@@ -377,15 +392,21 @@ class NotHumanoid(InputError):
 
 def _limbs(graph: _Graph) -> tuple[tuple[_Limb, _Limb], tuple[_Limb, _Limb], float]:
     """(legs, arms, leg length) with sides not yet decided; NotHumanoid when absent."""
-    pairs = _mirror_pairs(graph)
     path = graph.clip.path
-    if not pairs:
-        raise NotHumanoid("not a humanoid rig: no pair of leg chains (two mirror chains of two long "
-                          f"bones each) among its {len(graph.parents)} joints", path)
-    value, a, b = pairs[0]
-    legs = (_leg(graph, a), _leg(graph, b))
-    leg = 0.5 * sum(graph.distance(limb.top, limb.middle) + graph.distance(limb.middle, limb.end) for limb in legs)
-    graph.decoy_length = DECOY_LENGTH * leg
+    # Decoy leaves are known only once the legs' length is; a symmetric pair of decoys can pass
+    # for legs at first, so search again without the leaves the found length rules out, until
+    # the length no longer changes.
+    for _ in range(4):
+        pairs = _mirror_pairs(graph)
+        if not pairs:
+            raise NotHumanoid("not a humanoid rig: no pair of leg chains (two mirror chains of two long "
+                              f"bones each) among its {len(graph.parents)} joints", path)
+        value, a, b = pairs[0]
+        legs = (_leg(graph, a), _leg(graph, b))
+        leg = 0.5 * sum(graph.distance(limb.top, limb.middle) + graph.distance(limb.middle, limb.end) for limb in legs)
+        if np.isclose(DECOY_LENGTH * leg, graph.decoy_length, rtol=1e-9):
+            break
+        graph.set_decoy_length(DECOY_LENGTH * leg)
     inside = graph.subtree(legs[0].start) | graph.subtree(legs[1].start)
     for value2, c, d in pairs[1:]:
         if c[1] in inside or d[1] in inside:
@@ -412,6 +433,7 @@ class _HeadPlan:
     head: int | None = None
     eyes: tuple[int, int] | None = None  # (left, right) for the head-top-from-eyes estimate
     head_from: int | None = None  # extrapolate the head along (head_from -> neck)
+    neck_base: tuple[int, int] | None = None  # (chest, neck base): the chest's up direction
     neck_rule: str = ""
     head_rule: str = ""
 
@@ -471,6 +493,8 @@ def _head_plan(graph: _Graph, arms: tuple[_Limb, _Limb], legs: tuple[_Limb, _Lim
         plan.head_from = chain[-2]
         plan.head_rule = f"estimated: neck axis extended {HEAD_LENGTH:g} x leg"
     else:
+        if height >= NECK_BASE_MIN:  # a neck base rigid on the chest: it shows where the chest points
+            plan.neck_base = (chest, tip)
         plan.neck_rule = f"estimated: {NECK_HEIGHT:g} x leg above the shoulders"
         plan.head_rule = f"estimated: {NECK_HEIGHT + HEAD_LENGTH:g} x leg above the shoulders"
     return plan
@@ -600,6 +624,8 @@ def map_rig(clip: RawClip, joint_map: JointMap | None = None) -> MappedClip:
     thorax = 0.5 * (out[:, J["left_shoulder"]] + out[:, J["right_shoulder"]])
     root = 0.5 * (out[:, J["left_hip"]] + out[:, J["right_hip"]])
     torso = _unit_vectors(thorax - root)
+    if plan.neck_base is not None:  # the chest's own up, which a chest rotation turns with it
+        torso = _unit_vectors(pos[:, plan.neck_base[1]] - pos[:, plan.neck_base[0]])
     if "neck" not in override and plan.neck is not None:
         chosen["neck"] = plan.neck
     if "head" not in override and plan.head is not None:
