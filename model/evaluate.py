@@ -42,6 +42,16 @@ class Metrics:
 
 
 @dataclass(frozen=True)
+class ClipScore:
+    """One clip's frame-mean P-MPJPE in mm, with clean 2D and with detector noise."""
+
+    name: str
+    frames: int
+    pmpjpe_clean_mm: float
+    pmpjpe_noisy_mm: float
+
+
+@dataclass(frozen=True)
 class EvaluationReport:
     clips: int
     frames: int
@@ -49,6 +59,8 @@ class EvaluationReport:
     refined: bool  # the predictor fitted its output to the 2D (model.refine)
     clean: Metrics
     noisy: Metrics
+    per_clip: tuple[ClipScore, ...] = ()
+    skipped: tuple[tuple[str, str], ...] = ()  # (file, reason) left out of the library
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -130,6 +142,7 @@ def evaluate(library: MotionLibrary, predictor: Predictor, seed: int = 2020,
     The cameras (and the noise) are fixed by `seed`, so runs are comparable."""
     cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0)
     results = {}
+    scores: dict[bool, list[float]] = {}
     total = 2 * len(library.clips)
     done = 0
     for clean in (True, False):
@@ -141,9 +154,13 @@ def evaluate(library: MotionLibrary, predictor: Predictor, seed: int = 2020,
             if progress:
                 progress(done, total)
         results[clean] = _combine(parts)
+        scores[clean] = [float(p["pmpjpe"].mean()) for p in parts]
+    per_clip = tuple(ClipScore(c.name, c.num_frames, a, b)
+                     for c, a, b in zip(library.clips, scores[True], scores[False]))
     return EvaluationReport(
         clips=len(library.clips), frames=library.num_frames, weights=predictor.source,
         refined=predictor.refine is not None,
-        clean=results[True], noisy=results[False],
+        clean=results[True], noisy=results[False], per_clip=per_clip,
+        skipped=tuple((str(s.path), s.reason) for s in library.skipped),
     )
 

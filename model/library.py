@@ -1,6 +1,11 @@
 """The motion library training samples are drawn from: every mocap clip of a folder, read,
-mapped to the 17 joints, resampled to the model frame rate and reduced to rotations, root
-trajectory, bone lengths and contacts. Built once and cached as one NPZ per source file."""
+mapped to the 17 joints (model.mocap.rig_mapper, with an optional user joint map), resampled to
+the model frame rate and reduced to rotations, root trajectory, bone lengths and contacts.
+Built once and cached as one NPZ per source file.
+
+A folder may hold files that cannot be used (unreadable, a NaN, not a humanoid, too short):
+they are skipped and listed with their reason in `MotionLibrary.skipped`, unless `strict`, which
+refuses on the first; only a folder with nothing usable left is refused."""
 
 from __future__ import annotations
 
@@ -8,18 +13,21 @@ import hashlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterable
+from typing import TYPE_CHECKING, Callable, Iterable
 
 import numpy as np
 
 from .errors import InputError
+
+if TYPE_CHECKING:
+    from .mocap.rig_mapper import JointMap
 
 MODEL_FPS = 30.0  # model frame rate: the natural rate of video
 MOCAP_SUFFIXES = (".bvh", ".amc")
 # Sources whose joint positions come from a retargeted rig with wrong proportions
 # (shared/README.md): their rotations are used, their bone lengths are not.
 RETARGETED_SOURCES = ("cmu_bvh_iclone_retargeted", "cmu_bvh_daz_gpmat")
-CACHE_VERSION = "1"
+CACHE_VERSION = "2"  # 2: the structural rig mapper
 
 
 @dataclass(frozen=True)
@@ -41,8 +49,17 @@ class LibraryClip:
 
 
 @dataclass(frozen=True)
+class SkippedFile:
+    """A mocap file left out of a library, and why (one line)."""
+
+    path: Path
+    reason: str
+
+
+@dataclass(frozen=True)
 class MotionLibrary:
     clips: tuple[LibraryClip, ...]
+    skipped: tuple[SkippedFile, ...] = ()
 
     @property
     def num_frames(self) -> int:
@@ -87,21 +104,26 @@ def _manifest_info(root: Path) -> dict[Path, tuple[float, str, str, str]]:
     return {}
 
 
-def _cache_key(path: Path, fps: float | None) -> str:
+def _cache_key(path: Path, fps: float | None, joint_map: "JointMap | None" = None) -> str:
     stat = path.stat()
-    text = f"{CACHE_VERSION}|{path.resolve()}|{stat.st_size}|{stat.st_mtime_ns}|{fps}|{MODEL_FPS}"
+    mapping = "" if joint_map is None else repr((sorted(joint_map.joints.items()), joint_map.units))
+    text = f"{CACHE_VERSION}|{path.resolve()}|{stat.st_size}|{stat.st_mtime_ns}|{fps}|{MODEL_FPS}|{mapping}"
     return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 
-def load_clip(path: Path, fps: float | None, subject: str, source: str) -> LibraryClip:
-    """Read one mocap file and reduce it to a LibraryClip at MODEL_FPS."""
-    from .mocap import read_mocap
+def load_clip(path: Path, fps: float | None, subject: str, source: str,
+              joint_map: "JointMap | None" = None) -> LibraryClip:
+    """Read one mocap file and reduce it to a LibraryClip at MODEL_FPS. InputError (one line
+    naming the file) for anything that makes it unusable."""
+    from .mocap import map_rig, read_mocap
     from .mocap.features import extract_features
-    from .mocap.joint_map import to_skeleton17
 
     raw = read_mocap(path, fps=fps)
-    positions = to_skeleton17(raw)
-    feats = extract_features(positions, raw.fps, target_fps=MODEL_FPS)
+    positions = map_rig(raw, joint_map).positions
+    try:
+        feats = extract_features(positions, raw.fps, target_fps=MODEL_FPS)
+    except ValueError as exc:  # e.g. a degenerate rig whose mapped joints coincide
+        raise InputError(f"cannot reduce to training features: {exc}", path) from None
     return LibraryClip(
         name=path.stem,
         subject=subject,
@@ -134,11 +156,16 @@ def build_library(
     cache_dir: Path | None = None,
     min_frames: int = 16,
     progress: Callable[[int, int, str], None] | None = None,
+    joint_map: "JointMap | None" = None,
+    strict: bool = False,
 ) -> MotionLibrary:
     """Read every mocap file under `roots` into a MotionLibrary.
 
     fps: frame rate for files that store none (AMC) and no manifest gives; a manifest.csv at or
     above a root supplies per-file fps, subject and source (the shared data has one).
+    joint_map: the user's overrides for every file (model.mocap.rig_mapper.JointMap).
+    strict: raise on the first unusable file instead of skipping it. Raises InputError when no
+    file is usable, naming the first skipped file and its reason.
     """
     entries: list[tuple[Path, float | None, str, str]] = []
     for root in roots:
@@ -151,25 +178,42 @@ def build_library(
             else:
                 entries.append((path, fps, path.parent.name, path.parent.name))
     clips = []
+    skipped: list[SkippedFile] = []
     for i, (path, clip_fps, subject, source) in enumerate(entries):
         if progress:
             progress(i, len(entries), path.name)
-        cached = None
-        if cache_dir is not None:
-            cache_dir.mkdir(parents=True, exist_ok=True)
-            cached = cache_dir / f"{path.stem}-{_cache_key(path, clip_fps)}.npz"
-        if cached is not None and cached.exists():
-            clip = _load_cached(cached)
-        else:
-            if path.suffix.lower() == ".amc" and clip_fps is None:
-                raise InputError("AMC files store no frame rate: pass --fps", path)
-            clip = load_clip(path, clip_fps, subject, source)
-            if cached is not None:
-                _save_cached(cached, clip)
-        if clip.num_frames >= min_frames:
-            clips.append(clip)
+        try:
+            clip = _library_clip(path, clip_fps, subject, source, cache_dir, joint_map)
+            if clip.num_frames < min_frames:
+                raise InputError(f"only {clip.num_frames} frames at {MODEL_FPS:g} fps (at least {min_frames} needed)", path)
+        except InputError as exc:
+            if strict:
+                raise
+            skipped.append(SkippedFile(path, exc.detail))
+            continue
+        clips.append(clip)
     if progress:
         progress(len(entries), len(entries), "")
     if not clips:
-        raise InputError(f"no clip has at least {min_frames} frames at {MODEL_FPS:g} fps", Path(next(iter(roots), ".")))
-    return MotionLibrary(tuple(clips))
+        first = skipped[0] if skipped else None
+        why = f"; e.g. {first.path}: {first.reason}" if first else ""
+        raise InputError(f"no usable mocap: all {len(entries)} files were skipped{why}",
+                         Path(next(iter(roots), ".")))
+    return MotionLibrary(tuple(clips), tuple(skipped))
+
+
+def _library_clip(path: Path, fps: float | None, subject: str, source: str, cache_dir: Path | None,
+                  joint_map: "JointMap | None") -> LibraryClip:
+    """One file's LibraryClip, from the cache when it holds it."""
+    cached = None
+    if cache_dir is not None:
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        cached = cache_dir / f"{path.stem}-{_cache_key(path, fps, joint_map)}.npz"
+    if cached is not None and cached.exists():
+        return _load_cached(cached)
+    if path.suffix.lower() == ".amc" and fps is None:
+        raise InputError("AMC files store no frame rate: pass --fps", path)
+    clip = load_clip(path, fps, subject, source, joint_map)
+    if cached is not None:
+        _save_cached(cached, clip)
+    return clip

@@ -22,6 +22,7 @@ from . import losses as L
 from . import skeleton as S
 from .errors import InputError
 from .library import MotionLibrary, build_library
+from .mocap.rig_mapper import read_joint_map
 from .network import MotioNet, NetworkConfig, RotationDiscriminator
 from .sampler import Batch, Sampler, SamplerConfig
 
@@ -68,6 +69,8 @@ class TrainConfig:
     # on time on any machine. `epochs` is then an upper bound.
     minutes: float | None = None
     cache_dir: str | None = None
+    joint_map: str | None = None  # a TOML/JSON joint map for every training and validation file
+    strict: bool = False  # refuse on the first unusable mocap file instead of skipping it
     weights: L.LossWeights = field(default_factory=L.LossWeights)
 
     def to_dict(self) -> dict:
@@ -199,10 +202,15 @@ class Trainer:
             backend = "nccl" if torch.cuda.is_available() else "gloo"
             torch.distributed.init_process_group(backend)
         cache = Path(config.cache_dir) if config.cache_dir else None
-        self.library = library or build_library([Path(p) for p in config.data], fps=config.fps, cache_dir=cache)
+        joint_map = read_joint_map(config.joint_map) if config.joint_map else None
+        options = dict(fps=config.fps, cache_dir=cache, joint_map=joint_map, strict=config.strict)
+        self.library = library or build_library([Path(p) for p in config.data], **options)
         self.val_library = val_library
         if self.val_library is None and config.val:
-            self.val_library = build_library([Path(p) for p in config.val], fps=config.fps, cache_dir=cache)
+            self.val_library = build_library([Path(p) for p in config.val], **options)
+        for lib in (self.library, self.val_library):
+            for skip in (lib.skipped if lib is not None else ()):
+                self.reporter.message(f"skipped {skip.path}: {skip.reason}")
         torch.manual_seed(config.seed + self.rank)
         random.seed(config.seed + self.rank)
         self.sampler = Sampler(self.library, SamplerConfig(), seed=config.seed * 1000 + self.rank)
