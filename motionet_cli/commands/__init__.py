@@ -126,6 +126,17 @@ ThreadsOpt = Annotated[
     int | None,
     typer.Option("--threads", metavar="N", help="CPU threads for torch and OpenCV (default: the libraries' choice).", show_default=False, rich_help_panel=RUN_PANEL),
 ]
+JointMapOpt = Annotated[
+    Path | None,
+    typer.Option("--joint-map", metavar="FILE", help="TOML or JSON file naming rig joints for project joints "
+                 "(e.g. left_knee = \"LeftShin\", units = \"inch\") where the automatic rig mapping is wrong; "
+                 "see `motionet rig`.", show_default=False),
+]
+StrictOpt = Annotated[
+    bool,
+    typer.Option("--strict", help="Refuse on the first mocap file that cannot be read or mapped "
+                 "(default: skip it and name it with its reason)."),
+]
 PERSON_HELP = (
     "Which person to follow when several are in view: 1 = the largest and most persistent "
     "(the default), 2 = the next, ..."
@@ -179,15 +190,23 @@ def check_input_file(path: Path | None, option: str) -> None:
         raise CliError(f"{option}: not a file", path)
 
 
+def check_joint_map(path: Path | None) -> None:
+    """Read a --joint-map early so a bad one is one line before any work starts."""
+    if path is not None:
+        from model.mocap.rig_mapper import read_joint_map
+
+        read_joint_map(path)
+
+
 def register(app: typer.Typer) -> None:
-    """Add `video` and `keypoints`, then `train`/`evaluate` where those modules exist."""
+    """Add `video` and `keypoints`, then `train`/`evaluate`/`view`/`rig` where those modules exist."""
     import importlib
 
     from . import keypoints, video
 
     video.register(app)
     keypoints.register(app)
-    for name in ("train", "evaluate", "view"):
+    for name in ("train", "evaluate", "view", "rig"):
         module_name = f"{__name__}.{name}"
         try:
             module = importlib.import_module(module_name)

@@ -9,7 +9,8 @@ from typing import Annotated
 import typer
 
 from ..errors import CliError
-from . import DebugOpt, QuietOpt, RefineOpt, ThreadsOpt, WeightsOpt, check_input_file, check_threads, effective_flags
+from . import (DebugOpt, JointMapOpt, QuietOpt, RefineOpt, StrictOpt, ThreadsOpt, WeightsOpt, check_input_file,
+               check_joint_map, check_threads, effective_flags)
 from .train import SHARED_MOCAP
 
 EPILOG = """\
@@ -21,7 +22,11 @@ EPILOG = """\
   [green]motionet evaluate ../shared/data/mocap/val --weights runs/mine/best.pt --json[/]
       one JSON object with every metric, clean and with simulated detector noise
 
+  [green]motionet evaluate ~/mocap_test --joint-map mine.toml --per-clip[/]
+      a rig that needs a joint map; every clip's P-MPJPE, worst first
+
 Clips are projected with fixed seeded cameras (--seed), so numbers are comparable across runs.
+Files that cannot be read or mapped are skipped and named (--strict refuses instead).
 """
 
 ROWS = (
@@ -45,6 +50,9 @@ def register(app: typer.Typer) -> None:
         seed: Annotated[int, typer.Option(help="Seed of the fixed cameras and noise.")] = 2020,
         fps: Annotated[float | None, typer.Option(help="Frame rate of AMC files when no manifest.csv gives it.", show_default=False)] = None,
         cache: Annotated[Path | None, typer.Option(metavar="DIR", help="Cache of parsed clips.", show_default=False)] = None,
+        joint_map: JointMapOpt = None,
+        strict: StrictOpt = False,
+        per_clip: Annotated[bool, typer.Option("--per-clip", help="Also list every clip's P-MPJPE (worst first).")] = False,
         threads: ThreadsOpt = None,
         quiet: QuietOpt = False,
         debug: DebugOpt = False,
@@ -61,6 +69,7 @@ def register(app: typer.Typer) -> None:
         quiet, _ = effective_flags(quiet, debug)
         check_threads(threads)
         check_input_file(weights, "--weights")
+        check_joint_map(joint_map)
         if threads:
             torch.set_num_threads(threads)
         dirs = list(data or [])
@@ -70,8 +79,14 @@ def register(app: typer.Typer) -> None:
                 raise CliError("no evaluation data: pass DIR (a folder of .bvh and/or .amc files)")
             dirs = [default]
         predictor = load_predictor(weights, refine=refine)
-        library = build_library(dirs, fps=fps, cache_dir=cache)
+        from model.mocap.rig_mapper import read_joint_map
+
+        library = build_library(dirs, fps=fps, cache_dir=cache, strict=strict,
+                                joint_map=read_joint_map(joint_map) if joint_map is not None else None)
         console = Console(stderr=True)
+        if not quiet:
+            for skip in library.skipped:
+                console.print(f"skipped {skip.path}: {skip.reason}", highlight=False, markup=False)
         from rich.progress import Progress
 
         with Progress(console=console, disable=quiet or as_json or not console.is_terminal, transient=True) as progress:
@@ -88,3 +103,12 @@ def register(app: typer.Typer) -> None:
         for label, key, fmt in ROWS:
             table.add_row(label, fmt.format(getattr(report.clean, key)), fmt.format(getattr(report.noisy, key)))
         Console().print(table)
+        if per_clip:
+            clips = Table(title="P-MPJPE per clip (mm), worst first")
+            for column in ("clip", "frames", "clean 2D", "detector noise"):
+                clips.add_column(column, justify="left" if column == "clip" else "right")
+            for c in sorted(report.per_clip, key=lambda c: -c.pmpjpe_noisy_mm):
+                clips.add_row(c.name, str(c.frames), f"{c.pmpjpe_clean_mm:.1f}", f"{c.pmpjpe_noisy_mm:.1f}")
+            Console().print(clips)
+        if report.skipped:
+            Console().print(f"{len(report.skipped)} file(s) skipped (named above)", highlight=False)

@@ -10,7 +10,7 @@ from typing import Annotated
 import typer
 
 from ..errors import CliError
-from . import DebugOpt, QuietOpt, ThreadsOpt, check_threads, effective_flags
+from . import DebugOpt, JointMapOpt, QuietOpt, StrictOpt, ThreadsOpt, check_joint_map, check_threads, effective_flags
 
 SHARED_MOCAP = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "mocap"
 
@@ -29,6 +29,10 @@ EPILOG = """\
   [green]motionet train --data ~/mocap --out runs/hour --epochs 5000 --minutes 55 --dropout 0[/]
       a schedule that ends on time: the learning rate anneals over 55 minutes of training,
       however fast this machine is (--epochs only caps it)
+
+  [green]motionet train --data ~/mocap --joint-map mine.toml --out runs/mine[/]
+      a rig the automatic mapping gets wrong: name its joints (see [bold]motionet rig[/]);
+      files that cannot be read or mapped are skipped and named (--strict refuses instead)
 
   [green]motionet train --data ~/mocap --out runs/ddp --processes 2[/]
       two training processes of one thread each (DistributedDataParallel over gloo), 16 clips
@@ -132,8 +136,8 @@ class _RichTrainReporter:
         )
 
     def message(self, text: str) -> None:
-        if not self.quiet:
-            self.console.print(text)
+        if not self.quiet:  # file paths in messages: no wrapping inside them, no markup
+            self.console.print(text, soft_wrap=True, highlight=False, markup=False)
 
     def close(self) -> None:
         if self.progress is not None:
@@ -168,6 +172,8 @@ def register(app: typer.Typer) -> None:
         max_minutes: Annotated[float | None, typer.Option(help="Stop cleanly after this many minutes, wherever the schedule has got to.", show_default=False)] = None,
         cache: Annotated[Path | None, typer.Option(metavar="DIR", help="Cache of parsed clips (default: OUT/cache).", show_default=False)] = None,
         export: Annotated[Path | None, typer.Option("--export", metavar="FILE", help="At the end, write fp16 inference weights from the best checkpoint.", show_default=False)] = None,
+        joint_map: JointMapOpt = None,
+        strict: StrictOpt = False,
         processes: Annotated[int, typer.Option(help="Training processes of one thread each, --batch-size clips each per step (DistributedDataParallel).", rich_help_panel="Run")] = 1,
         threads: ThreadsOpt = None,
         quiet: QuietOpt = False,
@@ -198,6 +204,7 @@ def register(app: typer.Typer) -> None:
             stages = len(stage_dilations)
         if init_from is not None and not init_from.is_file():
             raise CliError("no such file", init_from)
+        check_joint_map(joint_map)
         if processes > 1 and "WORLD_SIZE" not in os.environ:  # not yet under a launcher: become one
             return run_relaunched(relaunch_command(ctx, quiet, debug), processes)
         # torch only now: a launcher that just waits for its workers need not load it.
@@ -214,6 +221,7 @@ def register(app: typer.Typer) -> None:
             precision=precision, init_from=str(init_from) if init_from is not None else None, seed=seed, checkpoint_every=checkpoint_every,
             val_every=val_every, fps=fps, max_minutes=max_minutes, minutes=minutes,
             cache_dir=str(cache if cache is not None else out / "cache"),
+            joint_map=str(joint_map) if joint_map is not None else None, strict=strict,
         )
         # In a distributed run only rank 0 reports, saves and exports (the others train the same
         # model in lock step).
