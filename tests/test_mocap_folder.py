@@ -2,7 +2,7 @@
 
 `build_library` and `motionet train` / `evaluate` skip what cannot be used and name it with its
 reason, refuse only when nothing is left (or on the first bad file with --strict); `motionet rig`
-reports a mapping and writes its check image. Files are synthetic (tests/synthetic_rigs.py), so
+reports a mapping and writes its check image. Files are synthetic (model/synthetic_rigs.py), so
 everything runs without ../shared; the end-to-end keypoints step uses the shared OpenPose example.
 """
 
@@ -19,7 +19,7 @@ import pytest
 from model.errors import InputError
 from model.library import build_library
 from motionet_cli.app import main
-from synthetic_rigs import CONVENTIONS, canonical_motion, write_rig
+from model.synthetic_rigs import CONVENTIONS, canonical_motion, write_rig
 
 MIXED = ("cmu_bvh", "bandai_namco", "unreal", "mixamo7_x2")
 

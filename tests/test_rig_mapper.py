@@ -1,6 +1,6 @@
 """The general rig mapper (model/mocap/rig_mapper.py) on the conventions met in the wild.
 
-Ground truth is independent of the mapper: synthetic rigs (tests/synthetic_rigs.py) are written
+Ground truth is independent of the mapper: synthetic rigs (model/synthetic_rigs.py) are written
 from one canonical body whose joint positions come from scipy rotations, so the 17 project
 joints are known exactly; real shared clips are compared with themselves after transforms that
 must not change the anatomy (renaming, namespaces, units, Z-up, decoys, CRLF). Geometry must
@@ -23,7 +23,7 @@ from model import skeleton as S
 from model.errors import InputError
 from model.mocap import NotHumanoid, map_rig, read_bvh, read_joint_map, read_mocap
 from model.mocap.rig_mapper import JointMap, name_tokens, side_of
-from synthetic_rigs import CONVENTIONS, Mid, Off, canonical_motion, truth, truth17, write_rig
+from model.synthetic_rigs import CONVENTIONS, Mid, Off, canonical_motion, truth, truth17, write_rig
 
 J = S.JOINT_INDEX
 MOTION = canonical_motion(20, seed=3)
@@ -385,3 +385,22 @@ def test_read_mocap_amc_maps_with_the_acclaim_structure(shared_dir):
     assert [m.source(k).rig for k in ("left_hip", "left_knee", "left_ankle", "left_shoulder", "neck", "head")] == \
         ["lhipjoint", "lfemur", "ltibia", "lclavicle", "upperneck", "head"]
     assert m.unit == "cmu" and not m.unit_inferred  # declared by the ASF
+
+
+@pytest.mark.shared
+def test_real_motion_in_every_convention_maps_back_exactly(shared_dir, tmp_path):
+    """bench/eval_rig_conventions.py's conversion: a real clip rebuilt on its own bones plays in
+    all 13 conventions, and each maps back onto the same 17 joints (estimates within 4 cm on
+    real head motion; SMPL and no-head rigs measured 3.4 and 3.8 cm on this clip)."""
+    from model.synthetic_rigs import motion_from_positions
+
+    clip = read_mocap(_real(shared_dir, "val/cmu_bvh_fbxconv/09/09_11.bvh"))
+    positions = map_rig(clip).positions[:120]
+    motion = motion_from_positions(positions, clip.fps)
+    truth_real = truth17(motion)
+    # the rebuilt body plays the clip, up to its median bone lengths and the root/thorax fit
+    residual = np.linalg.norm(truth_real - positions, axis=-1)
+    assert residual.max() < 0.02
+    for name, conv in CONVENTIONS.items():
+        mapped = map_rig(read_bvh(_write(tmp_path, f"{name}.bvh", write_rig(conv, motion, fps=clip.fps))))
+        _check(mapped, truth_real, conv.scale, head_tolerance=0.04)

@@ -11,12 +11,16 @@ name "" is an End Site. Each row takes the global rotation of the canonical join
 anchor, so the file's forward kinematics reproduces the canonical positions exactly.
 
 `write_rig(convention, ...)` renders it as BVH text in any unit, scale, up axis, channel order,
-frame rate and line ending; `truth(...)` gives the 17 project joints `(T, 17, 3)` metres.
+frame rate and line ending; `truth17(...)` gives the 17 project joints `(T, 17, 3)` metres.
+`motion_from_positions` drives the same conventions with real mocap instead (a body built on the
+clip's own bones), to score the network on real motion in every convention
+(bench/eval_rig_conventions.py). Used by the tests (tests/test_rig_mapper.py); beside
+model/synthetic.py, the procedural motion of the training tests.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -85,39 +89,37 @@ PROJECT = {"right_hip": "r_hip", "right_knee": "r_knee", "right_ankle": "r_ankle
            "right_shoulder": "r_shoulder", "right_elbow": "r_elbow", "right_wrist": "r_wrist"}
 
 
-def owner(c: str) -> str | None:
-    """The canonical joint whose rotation canonical joint `c` carries."""
-    while c is not None and c not in ROTATING:
-        c = CANON[c][0]
-    return c
-
-
-def rest(anchor) -> np.ndarray:
-    if isinstance(anchor, str):
-        return np.array(CANON[anchor][1])
-    if isinstance(anchor, Mid):
-        return (1 - anchor.f) * rest(anchor.a) + anchor.f * rest(anchor.b)
-    if isinstance(anchor, Off):
-        return rest(anchor.base) + np.array([anchor.dx, anchor.dy, anchor.dz])
-    return np.asarray(anchor, float)  # a fixed world point (a static root)
-
-
-def anchor_owner(anchor) -> str | None:
-    if isinstance(anchor, str):
-        return owner(anchor)
-    if isinstance(anchor, Mid):
-        return owner(anchor.a)
-    if isinstance(anchor, Off):
-        return owner(anchor.base)
-    return None  # static
-
-
 @dataclass(frozen=True)
 class Motion:
-    """Canonical motion: global rotations `(T, C, 3, 3)` and positions `(T, C, 3)` metres."""
+    """Canonical motion: global rotations `(T, C, 3, 3)` and positions `(T, C, 3)` metres of the
+    `CANON_NAMES` joints; body: the rest table (name -> (parent, xyz)) and which joints rotate."""
 
     rotations: np.ndarray
     positions: np.ndarray
+    body: dict = field(default_factory=lambda: CANON)
+    rotating: frozenset = frozenset(ROTATING)
+
+    def owner(self, c: str | None) -> str | None:
+        """The canonical joint whose rotation canonical joint `c` carries."""
+        while c is not None and c not in self.rotating:
+            c = self.body[c][0]
+        return c
+
+    def rest(self, anchor) -> np.ndarray:
+        if isinstance(anchor, str):
+            return np.array(self.body[anchor][1])
+        if isinstance(anchor, Mid):
+            return (1 - anchor.f) * self.rest(anchor.a) + anchor.f * self.rest(anchor.b)
+        if isinstance(anchor, Off):
+            return self.rest(anchor.base) + np.array([anchor.dx, anchor.dy, anchor.dz])
+        return np.asarray(anchor, float)  # a fixed world point (a static root)
+
+    def anchor_owner(self, anchor) -> str | None:
+        if isinstance(anchor, str):
+            return self.owner(anchor)
+        if isinstance(anchor, (Mid, Off)):
+            return self.owner(anchor.a if isinstance(anchor, Mid) else anchor.base)
+        return None  # static
 
 
 def canonical_motion(frames: int = 24, seed: int = 0) -> Motion:
@@ -396,6 +398,8 @@ def write_rig(conv: Convention, motion: Motion, **changes) -> str:
     k = conv.scale / conv.unit
     m = _M_Z_UP if conv.z_up else np.eye(3)
 
+    rest, anchor_owner = motion.rest, motion.anchor_owner
+
     def glob(anchor):
         o = anchor_owner(anchor)
         return eye if o is None else motion.rotations[:, cidx(o)]
@@ -454,3 +458,62 @@ def write_rig(conv: Convention, motion: Motion, **changes) -> str:
     lines += ["MOTION", f"Frames: {frames}", f"Frame Time: {frame_time}"]
     lines += [" ".join(f"{v:.9f}" for v in row) for row in values]
     return conv.newline.join(lines) + conv.newline
+
+
+# Which project joint's rotation each rotating canonical joint takes (motion_from_positions):
+# the others are rigid on their parent, as they are in the 17-joint skeleton (ankles, wrists and
+# the head carry no rotation; clavicles turn with the thorax).
+_FROM_PROJECT = {"pelvis": "root", "l_hip": "left_hip", "r_hip": "right_hip", "l_knee": "left_knee",
+                 "r_knee": "right_knee", "spine1": "spine", "chest": "thorax", "skull": "neck",
+                 "l_shoulder": "left_shoulder", "r_shoulder": "right_shoulder",
+                 "l_elbow": "left_elbow", "r_elbow": "right_elbow"}
+
+
+def motion_from_positions(positions: np.ndarray, fps: float) -> Motion:
+    """A canonical motion playing real mocap: `positions (T, 17, 3)` metres (model.skeleton order)
+    are reduced to bones and local rotations (model.mocap.features), and the canonical body is
+    rebuilt on the project T-pose of those bones, with toes, clavicles, neck base and eyes added
+    rigidly. The 17 joints of the result (`truth17`) are the rotations' forward kinematics, i.e.
+    the input up to the rotation fit's residual."""
+    from model.mocap.features import extract_features
+
+    feats = extract_features(positions, fps, target_fps=fps)
+    J = S.JOINT_INDEX
+    p0 = S.tpose_positions(feats.bones)  # (17, 3), root at the origin, facing +Z, left +X
+    at = lambda name: p0[J[name]]  # noqa: E731
+    neck_up = at("neck") - at("thorax")
+    body: dict = {"pelvis": (None, at("root")), "spine1": ("pelvis", at("spine")),
+                  "spine2": ("spine1", 0.5 * (at("spine") + at("thorax"))), "chest": ("spine2", at("thorax")),
+                  "neck_base": ("chest", at("thorax") + 0.25 * neck_up), "skull": ("neck_base", at("neck")),
+                  "head_top": ("skull", at("head"))}
+    for side, word, sx in (("l", "left", 1.0), ("r", "right", -1.0)):
+        ankle, wrist = at(f"{word}_ankle"), at(f"{word}_wrist")
+        body.update({
+            f"{side}_hip": ("pelvis", at(f"{word}_hip")), f"{side}_knee": (f"{side}_hip", at(f"{word}_knee")),
+            f"{side}_ankle": (f"{side}_knee", ankle), f"{side}_ball": (f"{side}_ankle", ankle + [0, -0.05, 0.12]),
+            f"{side}_toe_tip": (f"{side}_ball", ankle + [0, -0.05, 0.18]),
+            f"{side}_eye": ("skull", at("neck") + [sx * 0.032, 0.07, 0.08]),
+            f"{side}_clav": ("chest", at("thorax") + [sx * 0.02, -0.01, 0.02]),
+            f"{side}_shoulder": (f"{side}_clav", at(f"{word}_shoulder")),
+            f"{side}_elbow": (f"{side}_shoulder", at(f"{word}_elbow")), f"{side}_wrist": (f"{side}_elbow", wrist),
+            f"{side}_hand_end": (f"{side}_wrist", wrist + [sx * 0.1, 0, 0]),
+        })
+    body = {name: body[name] for name in CANON_NAMES}  # parents before children, CANON's order
+    frames = feats.rotations.shape[0]
+    local = Rotation.from_quat(feats.rotations.reshape(-1, 4)[:, [1, 2, 3, 0]]).as_matrix().reshape(frames, -1, 3, 3)
+    glob17 = np.zeros_like(local)
+    for j, p in enumerate(S.PARENTS):
+        glob17[:, j] = local[:, j] if p < 0 else glob17[:, p] @ local[:, j]
+    count = len(CANON_NAMES)
+    glob = np.zeros((frames, count, 3, 3))
+    pos = np.zeros((frames, count, 3))
+    for i, c in enumerate(CANON_NAMES):
+        parent, xyz = body[c]
+        if parent is None:
+            glob[:, i] = glob17[:, J["root"]]
+            pos[:, i] = feats.root_positions
+            continue
+        p = CANON_NAMES.index(parent)
+        glob[:, i] = glob17[:, J[_FROM_PROJECT[c]]] if c in _FROM_PROJECT else glob[:, p]
+        pos[:, i] = pos[:, p] + np.einsum("tij,j->ti", glob[:, p], np.asarray(xyz) - np.asarray(body[parent][1]))
+    return Motion(glob, pos, body=body, rotating=frozenset(_FROM_PROJECT))
