@@ -129,6 +129,7 @@ class TrainResult:
     last_checkpoint: Path
     best_checkpoint: Path | None
     interrupted: bool
+    skipped: tuple = ()  # model.library.SkippedFile of the training and validation folders
 
 
 class Reporter(Protocol):
@@ -481,8 +482,9 @@ class Trainer:
             if not interrupted:
                 self.save()
         best = self.out / "best.pt"
+        skipped = self.library.skipped + (self.val_library.skipped if self.val_library is not None else ())
         return TrainResult(self.step, self.step // self.steps_per_epoch, time.perf_counter() - start,
-                           self.best_val, self.out / "last.pt", best if best.exists() else None, False)
+                           self.best_val, self.out / "last.pt", best if best.exists() else None, False, skipped)
 
     def _elapsed_now(self) -> float:
         """Training wall time in seconds: earlier segments plus this one (this process's clock)."""

@@ -259,7 +259,6 @@ class _Graph:
         self.parents = clip.parents
         self.frames = clip.positions[sample_frames(clip.num_frames, 64)]  # (K, J, 3)
         count = len(self.parents)
-        self.lengths = np.zeros(count)
         par = np.array([max(p, 0) for p in self.parents])
         self.lengths = np.median(np.linalg.norm(self.frames - self.frames[:, par], axis=-1), axis=0)
         extent = np.median(np.linalg.norm(self.frames.max(axis=1) - self.frames.min(axis=1), axis=-1))
@@ -546,7 +545,9 @@ def _sides_by_names(names: tuple[str, ...], limb: _Limb) -> str | None:
 
 
 def _order_sides(clip: RawClip, legs, arms, notes: list[str]) -> tuple[tuple, tuple, str]:
-    """Legs and arms as (left, right), by geometry where the feet have toes, else by names."""
+    """Legs and arms as (left, right) and how that was decided: by geometry where the feet have
+    toes (the median over frames of which side of up x forward each hip is on), else by the
+    names' side markers; arms follow the legs (the left arm is on the left hip's side)."""
     pos = clip.positions[sample_frames(clip.num_frames, 64)]
     names = clip.joint_names
     a, b = legs
@@ -692,7 +693,7 @@ def map_rig(clip: RawClip, joint_map: JointMap | None = None) -> MappedClip:
             sources.append(JointSource(name, None, "derived: midpoint of " + " and ".join(DERIVED[name])))
         elif name == "spine":
             sources.append(JointSource(name, None, "derived: midpoint of root and thorax"))
-        elif name in chosen and how.get(name) != "estimated":
+        elif name in chosen:
             sources.append(JointSource(name, names[chosen[name]], how.get(name, "joint")))
         else:
             sources.append(JointSource(name, None, how[name]))

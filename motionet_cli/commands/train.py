@@ -248,3 +248,5 @@ def register(app: typer.Typer) -> None:
             best = f"{result.best_val_mpjpe_mm:.1f} mm" if result.best_val_mpjpe_mm is not None else "n/a"
             typer.echo(f"trained {result.steps} steps in {result.seconds / 60:.1f} min; best validation MPJPE {best}; "
                        f"checkpoints in {out}" + (f"; weights {export}" if export else ""), err=True)
+            for skip in result.skipped:
+                typer.echo(f"  skipped {skip.path}: {skip.reason}", err=True)
