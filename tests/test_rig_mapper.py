@@ -404,3 +404,35 @@ def test_real_motion_in_every_convention_maps_back_exactly(shared_dir, tmp_path)
     for name, conv in CONVENTIONS.items():
         mapped = map_rig(read_bvh(_write(tmp_path, f"{name}.bvh", write_rig(conv, motion, fps=clip.fps))))
         _check(mapped, truth_real, conv.scale, head_tolerance=0.04)
+
+
+def test_names_tell_long_arms_from_legs(tmp_path):
+    """Arms 1.8x a human's are longer than the legs: the structure alone would take them for the
+    legs, the names (ForeArm, Hand against UpLeg, Leg) do not."""
+    rows = []
+    for name, parent, anchor in CONVENTIONS["motionbuilder_inches"].rows:
+        for side, sx in (("Left", 1), ("Right", -1)):
+            base = f"{side[0].lower()}_shoulder"
+            if name == f"{side}ForeArm":
+                anchor = Off(base, sx * 0.50, 0, 0)
+            elif name == f"{side}Hand":
+                anchor = Off(base, sx * 0.95, 0, 0)
+            elif parent == f"{side}Hand" and not name:
+                anchor = Off(base, sx * 1.05, 0, 0)
+        rows.append((name, parent, anchor))
+    mapping = map_rig(read_bvh(_write(tmp_path, "ape.bvh", write_rig(CONVENTIONS["motionbuilder_inches"], MOTION,
+                                                                         rows=tuple(rows))))).mapping
+    assert [mapping.source(k).rig for k in ("left_hip", "left_knee", "left_ankle", "left_elbow", "right_wrist")] == \
+        ["LeftUpLeg", "LeftLeg", "LeftFoot", "LeftForeArm", "RightHand"]
+
+
+@pytest.mark.parametrize("names,kind", [
+    (["LeftUpLeg", "LeftLeg", "LeftFoot"], "leg"), (["lfemur", "ltibia", "lfoot"], "leg"),
+    (["thigh.L", "shin.L"], "leg"), (["UpperLeg_L", "LowerLeg_L"], "leg"), (["L_Hip", "L_Knee"], "leg"),
+    (["LeftShoulder", "LeftArm", "LeftForeArm"], "arm"), (["lShldr", "lForeArm", "lHand"], "arm"),
+    (["clavicle_l", "upperarm_l", "lowerarm_l"], "arm"), (["bone001", "bone002"], None),
+])
+def test_limb_kind_by_token_synonyms(names, kind):
+    from model.mocap.rig_mapper import limb_kind
+
+    assert limb_kind(names) == kind

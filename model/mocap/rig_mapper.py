@@ -17,10 +17,14 @@ iClone stores offsets in rotated bone frames, its rest pose is not human-shaped)
    bones: the pair of consecutive segments whose shorter one is longest (thigh + shank;
    upper arm + forearm). Two sibling subtrees whose limbs agree to 20 % are a mirror pair.
 3. Legs = the mirror pair with the longest limbs; arms = the longest other pair, outside the legs,
-   whose limbs are 30-110 % of the legs'. Hip, knee, ankle: the long pair's joints (the first
-   joint after the ankle is the toe). Shoulder, elbow, wrist: the consecutive pair closest to
-   human proportions (upper arm 0.32, forearm 0.245 of thigh + shank, measured on the shared
-   CMU/HDM05 subjects), which tells a clavicle from a humerus whatever the names say.
+   whose limbs are 30-110 % of the legs'. Names vote here only, by token synonyms (`limb_kind`:
+   thigh / upleg / upperleg / femur / hip ... against clavicle / collar / shldr / humerus ...):
+   a pair named arms is preferred as the arms (up to 250 % of the legs), and a longest pair named
+   arms gives way to a pair named legs, so long-armed characters map; opaque names cannot do that. Hip, knee, ankle: the long pair's joints (the first
+   joint after the ankle is the toe). Shoulder, elbow, wrist: the longest consecutive pair with an arm's
+   upper / lower ratio (`ARM_RATIO`), else the pair closest to human proportions (upper arm
+   0.32, forearm 0.245 of thigh + shank, the shared CMU/HDM05 subjects); either tells a clavicle
+   from a humerus whatever the names say.
 4. Head: the chain from the arms' branching node that is not an arm. Its first node with eyes
    (a mirror pair) or three or more children is the skull: project `neck` (base of the skull).
    Project `head` is a child leaf on the neck's axis (a head-top joint), else the estimate from
@@ -72,6 +76,10 @@ DERIVED = {"root": ("left_hip", "right_hip"), "thorax": ("left_shoulder", "right
 # Proportions in units of the leg (thigh + shank), medians over the shared CMU/HDM05 subjects.
 UPPER_ARM = 0.32
 FOREARM = 0.245
+# Upper arm / forearm length: 0.98-1.63 over the shared rigs (iClone 0.98, CMU ASF 1.63); a
+# clavicle / upper arm pair falls below (0.32-0.52 on DAZ and iClone), forearm / hand pairs
+# mostly above (2.0-4.2) and where not, they are shorter than the arm's pair, which wins.
+ARM_RATIO = (0.75, 2.0)
 NECK_HEIGHT = 0.15  # skull base above the shoulder midpoint, along the torso
 HEAD_LENGTH = 0.12  # skull base to the project's head joint
 HEAD_TOP_MIN, SKULL_BASE_MIN = 0.20, 0.09  # tip heights above the shoulders (see the docstring)
@@ -117,6 +125,28 @@ def side_of(name: str) -> str | None:
     if not sides and tokens and tokens[0][0] in "lr" and tokens[0][1:].startswith(_BODY_WORDS):
         return "L" if tokens[0][0] == "l" else "R"
     return None
+
+
+# Token synonyms of leg and arm parts across conventions (thigh / upleg / upperleg / femur / hip,
+# shin / calf / tibia / lowerleg, clavicle / collar / shoulder / shldr, ...). Which joint of a limb
+# a name means differs between conventions (module docstring), so they vote only on whether a
+# chain is a leg or an arm.
+_LEG_WORDS = frozenset({"thigh", "upleg", "upperleg", "femur", "hip", "leg", "knee", "shin", "calf", "tibia",
+                        "foot", "ankle", "toe", "toes", "ball", "buttock", "lowerleg", "heel"})
+_ARM_WORDS = frozenset({"shoulder", "shldr", "clavicle", "collar", "arm", "upperarm", "humerus", "elbow",
+                        "forearm", "lowerarm", "radius", "wrist", "hand", "finger", "thumb"})
+
+
+def limb_kind(names: list[str]) -> str | None:
+    """"leg", "arm" or None: what the majority of body words in `names` say (a glued side letter
+    as in "lfemur" is dropped)."""
+    legs = arms = 0
+    for name in names:
+        for t in name_tokens(name):
+            word = t[1:] if t[:1] in ("l", "r") and t[1:] in _LEG_WORDS | _ARM_WORDS else t
+            legs += word in _LEG_WORDS
+            arms += word in _ARM_WORDS
+    return "leg" if legs > arms else "arm" if arms > legs else None
 
 
 def _is_eye(name: str) -> bool:
@@ -373,11 +403,16 @@ def _leg(graph: _Graph, chain: list[int]) -> _Limb:
 
 
 def _arm(graph: _Graph, chain: list[int], leg: float) -> _Limb:
+    """Shoulder, elbow, wrist on an arm chain: the longest consecutive pair whose upper / lower
+    ratio is an arm's (`ARM_RATIO`: a clavicle is much shorter than a humerus, a hand than a
+    forearm), so any arm length works; else the pair nearest human proportions of the leg."""
     lengths = _chain_lengths(graph, chain)
     best, best_k = np.inf, 2
-    for k in range(2, len(lengths) - 1):
-        if lengths[k] <= 0 or lengths[k + 1] <= 0:
-            continue
+    pairs = [k for k in range(2, len(lengths) - 1) if lengths[k] > 0 and lengths[k + 1] > 0]
+    armlike = [k for k in pairs if ARM_RATIO[0] <= lengths[k] / lengths[k + 1] <= ARM_RATIO[1]]
+    if armlike:
+        best_k = max(armlike, key=lambda k: lengths[k] + lengths[k + 1])
+    for k in pairs if not armlike else ():
         err = np.log(lengths[k] / (UPPER_ARM * leg)) ** 2 + np.log(lengths[k + 1] / (FOREARM * leg)) ** 2
         if err < best:
             best, best_k = err, k
@@ -400,24 +435,42 @@ def _limbs(graph: _Graph) -> tuple[tuple[_Limb, _Limb], tuple[_Limb, _Limb], flo
         if not pairs:
             raise NotHumanoid("not a humanoid rig: no pair of leg chains (two mirror chains of two long "
                               f"bones each) among its {len(graph.parents)} joints", path)
-        value, a, b = pairs[0]
+        value, a, b = _pick_legs(graph, pairs)
         legs = (_leg(graph, a), _leg(graph, b))
         leg = 0.5 * sum(graph.distance(limb.top, limb.middle) + graph.distance(limb.middle, limb.end) for limb in legs)
         if np.isclose(DECOY_LENGTH * leg, graph.decoy_length, rtol=1e-9):
             break
         graph.set_decoy_length(DECOY_LENGTH * leg)
     inside = graph.subtree(legs[0].start) | graph.subtree(legs[1].start)
-    for value2, c, d in pairs[1:]:
-        if c[1] in inside or d[1] in inside:
+    candidates = []
+    for value2, c, d in pairs:
+        if c[1] in inside or d[1] in inside or (graph.subtree(c[1]) | graph.subtree(d[1])) & inside:
             continue
-        mine = graph.subtree(c[1]) | graph.subtree(d[1])
-        if mine & inside:
-            continue
-        if 0.3 * value <= value2 <= 1.1 * value:
-            arms = (_arm(graph, c, leg), _arm(graph, d, leg))
-            return legs, arms, leg
+        named_arm = _pair_kind(graph, c, d) == "arm"
+        # names that say "arm" let a long-armed character through; a decoy pair never says it
+        if 0.3 * value <= value2 <= (2.5 if named_arm else 1.1) * value:
+            candidates.append((not named_arm, c, d))  # named arms first, then the longest
+    if candidates:
+        _, c, d = min(candidates, key=lambda item: item[0])
+        return legs, (_arm(graph, c, leg), _arm(graph, d, leg)), leg
     raise NotHumanoid("not a humanoid rig: it has legs but no pair of arm chains (two mirror chains "
                       "of two long bones each, outside the legs, 30-110 % of the legs' length)", path)
+
+
+def _pair_kind(graph: _Graph, a: list[int], b: list[int]) -> str | None:
+    names = graph.clip.joint_names
+    return limb_kind([names[j] for j in a[1:] + b[1:]])
+
+
+def _pick_legs(graph: _Graph, pairs: list) -> tuple[float, list[int], list[int]]:
+    """The legs: the mirror pair with the longest limbs, unless its names say arms and another
+    pair, at least half as long, is named legs (a long-armed character)."""
+    first = pairs[0]
+    if _pair_kind(graph, first[1], first[2]) == "arm":
+        for pair in pairs[1:]:
+            if pair[0] >= 0.5 * first[0] and _pair_kind(graph, pair[1], pair[2]) == "leg":
+                return pair
+    return first
 
 
 def _unit_vectors(v: np.ndarray) -> np.ndarray:
