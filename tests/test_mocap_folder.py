@@ -192,3 +192,11 @@ def test_evaluate_json_names_skipped_files_and_scores_each_clip(tmp_path, capsys
     assert sorted(c["name"] for c in report["per_clip"]) == sorted(MIXED)
     assert {Path(p).name for p, _ in report["skipped"]} == {"has_nan.bvh", "truncated.bvh", "robot.bvh", "empty.bvh"}
     assert all(np.isfinite(c["pmpjpe_clean_mm"]) for c in report["per_clip"])
+    code, out, err = run(capsys, "evaluate", folder, "--per-clip", "--threads", "1", "--no-refine", "--strict")
+    assert code == 2 and err.count("\n") == 1 and "empty.bvh" in err  # --strict: the first bad file
+    for name in ("has_nan.bvh", "truncated.bvh", "robot.bvh", "empty.bvh"):
+        (folder / name).unlink()
+    code, out, err = run(capsys, "evaluate", folder, "--per-clip", "--threads", "1", "--no-refine")
+    assert code == 0, err
+    table = out[out.index("P-MPJPE per clip"):]
+    assert all(name in table for name in MIXED)
