@@ -21,10 +21,10 @@ iClone stores offsets in rotated bone frames, its rest pose is not human-shaped)
    thigh / upleg / upperleg / femur / hip ... against clavicle / collar / shldr / humerus ...):
    a pair named arms is preferred as the arms (up to 250 % of the legs), and a longest pair named
    arms gives way to a pair named legs, so long-armed characters map; opaque names cannot do that. Hip, knee, ankle: the long pair's joints (the first
-   joint after the ankle is the toe). Shoulder, elbow, wrist: the longest consecutive pair with an arm's
-   upper / lower ratio (`ARM_RATIO`), else the pair closest to human proportions (upper arm
-   0.32, forearm 0.245 of thigh + shank, the shared CMU/HDM05 subjects); either tells a clavicle
-   from a humerus whatever the names say.
+   joint after the ankle is the toe). Shoulder, elbow, wrist: the consecutive pair closest to human
+   proportions (upper arm 0.32, forearm 0.245 of thigh + shank, the shared CMU/HDM05 subjects),
+   scaled by the arm's own size, which tells a clavicle from a humerus whatever the names say
+   (a ratio of the two alone does not: HDM05's clavicles are 0.83 of its humeri).
 4. Head: the chain from the arms' branching node that is not an arm. Its first node with eyes
    (a mirror pair) or three or more children is the skull: project `neck` (base of the skull).
    Project `head` is a child leaf on the neck's axis (a head-top joint), else the estimate from
@@ -76,10 +76,6 @@ DERIVED = {"root": ("left_hip", "right_hip"), "thorax": ("left_shoulder", "right
 # Proportions in units of the leg (thigh + shank), medians over the shared CMU/HDM05 subjects.
 UPPER_ARM = 0.32
 FOREARM = 0.245
-# Upper arm / forearm length: 0.98-1.63 over the shared rigs (iClone 0.98, CMU ASF 1.63); a
-# clavicle / upper arm pair falls below (0.32-0.52 on DAZ and iClone), forearm / hand pairs
-# mostly above (2.0-4.2) and where not, they are shorter than the arm's pair, which wins.
-ARM_RATIO = (0.75, 2.0)
 NECK_HEIGHT = 0.15  # skull base above the shoulder midpoint, along the torso
 HEAD_LENGTH = 0.12  # skull base to the project's head joint
 HEAD_TOP_MIN, SKULL_BASE_MIN = 0.20, 0.09  # tip heights above the shoulders (see the docstring)
@@ -403,17 +399,16 @@ def _leg(graph: _Graph, chain: list[int]) -> _Limb:
 
 
 def _arm(graph: _Graph, chain: list[int], leg: float) -> _Limb:
-    """Shoulder, elbow, wrist on an arm chain: the longest consecutive pair whose upper / lower
-    ratio is an arm's (`ARM_RATIO`: a clavicle is much shorter than a humerus, a hand than a
-    forearm), so any arm length works; else the pair nearest human proportions of the leg."""
+    """Shoulder, elbow, wrist on an arm chain: the consecutive pair nearest human proportions
+    (`UPPER_ARM`, `FOREARM` x leg) scaled by the arm's own size (its longest consecutive pair
+    against a human's), so a clavicle is told from a humerus on long arms as on human ones."""
     lengths = _chain_lengths(graph, chain)
-    best, best_k = np.inf, 2
     pairs = [k for k in range(2, len(lengths) - 1) if lengths[k] > 0 and lengths[k + 1] > 0]
-    armlike = [k for k in pairs if ARM_RATIO[0] <= lengths[k] / lengths[k + 1] <= ARM_RATIO[1]]
-    if armlike:
-        best_k = max(armlike, key=lambda k: lengths[k] + lengths[k + 1])
-    for k in pairs if not armlike else ():
-        err = np.log(lengths[k] / (UPPER_ARM * leg)) ** 2 + np.log(lengths[k + 1] / (FOREARM * leg)) ** 2
+    size = max((lengths[k] + lengths[k + 1] for k in pairs), default=0.0) / ((UPPER_ARM + FOREARM) * leg)
+    best, best_k = np.inf, 2
+    for k in pairs:
+        err = (np.log(lengths[k] / (UPPER_ARM * leg * size)) ** 2
+               + np.log(lengths[k + 1] / (FOREARM * leg * size)) ** 2)
         if err < best:
             best, best_k = err, k
     after = chain[best_k + 2] if best_k + 2 < len(chain) else None
