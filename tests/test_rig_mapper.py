@@ -1,6 +1,7 @@
 """The general rig mapper (model/mocap/rig_mapper.py) on the conventions met in the wild.
 
-Ground truth is independent of the mapper: synthetic rigs (model/synthetic_rigs.py) are written
+Ground truth is independent of the mapper: synthetic rigs (model/synthetic_rigs.py, checked
+against bvhio as an independent BVH parser) are written
 from one canonical body whose joint positions come from scipy rotations, so the 17 project
 joints are known exactly; real shared clips are compared with themselves after transforms that
 must not change the anatomy (renaming, namespaces, units, Z-up, decoys, CRLF). Geometry must
@@ -439,3 +440,26 @@ def test_limb_kind_by_token_synonyms(names, kind):
     from model.mocap.rig_mapper import limb_kind
 
     assert limb_kind(names) == kind
+
+
+@pytest.mark.parametrize("name", ["xsens_mvn", "makehuman_daz", "smpl"])
+def test_synthetic_rigs_read_the_same_in_bvhio(tmp_path, name):
+    """The generator's files are plain BVH: bvhio, an independent parser, puts every joint where
+    the generator's own kinematics says (root-relative: bvhio lets position channels replace the
+    root OFFSET, see model/mocap/bvh.py)."""
+    bvhio = pytest.importorskip("bvhio")
+    from model.synthetic_rigs import CANON_NAMES
+
+    conv = CONVENTIONS[name]
+    path = _write(tmp_path, f"{name}.bvh", write_rig(conv, MOTION))
+    root = bvhio.readAsHierarchy(str(path))
+    joints = {j.Name: j for j, _, _ in root.layout()}
+    canon = {r[0]: r[2] for r in conv.rows if r[0] and isinstance(r[2], str)}
+    frames = [0, 7, 19]
+    for t in frames:
+        root.loadPose(t)
+        base = np.array(list(joints[conv.rows[0][0]].PositionWorld)) * conv.unit
+        for joint, anchor in canon.items():
+            got = np.array(list(joints[joint].PositionWorld)) * conv.unit - base
+            want = MOTION.positions[t, CANON_NAMES.index(anchor)] - MOTION.positions[t, CANON_NAMES.index("pelvis")]
+            np.testing.assert_allclose(got, want, atol=1e-6, err_msg=f"{name} {joint} frame {t}")
