@@ -17,7 +17,13 @@ solution's to typically 1-5 px mean per pose (the rest is the legacy temporal fi
 Should the bundle not build (another mediapipe release), we fall back to the legacy
 single-person solution, which the same tracking then follows as far as it stays on one person.
 
-Wide frames are cut into overlapping square tiles, one landmarker each (see TasksPoseSource):
+Choose, then follow (`choose_then_follow`, what `BlazePoseDetector` does with frames it can
+read twice): the clip is first searched on every 6th frame for everyone
+(`detectors.person_choice`), then the chosen person, or everyone with `--person all`, is
+followed on every frame by one landmarker each on a crop around them
+(`detectors.person_follow`). The search is the way everything was done before, and still is
+for frames that can be read only once (`follow_person`):
+wide frames are cut into overlapping square tiles, one landmarker each (see TasksPoseSource):
 the person detector works on a 224 x 224 copy of its input, too coarse for people a third of
 a 16:9 frame high. All people found in each frame become candidate boxes;
 `detectors.tracking` links them into tracks over the whole clip and picks one (largest x most
@@ -45,6 +51,7 @@ near 1 for occluded limbs, and the legacy solution does not fill `presence` at a
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import io
 import itertools
@@ -52,7 +59,7 @@ import os
 import sys
 import zipfile
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -62,6 +69,9 @@ import cv2
 import numpy as np
 
 from detectors import layouts
+from detectors import stride as ST
+from detectors import person_choice as pc
+from detectors import person_follow as pf
 from detectors import tracking as tr
 from model.keypoints import Keypoints2D
 from detectors.tile_schedule import TileSchedule
@@ -235,6 +245,7 @@ class TasksPoseSource:
         self._workers: list[list[ThreadPoolExecutor]] = []  # one thread per landmarker
         self._schedule: TileSchedule | None = None
         self._frames = 0  # frames submitted
+        self._last_ms = -1  # timestamp of the latest frame submitted
         self._found_any = False
         with quiet_native_stderr(quiet):  # fail here, not mid-clip, if the bundle is unusable
             self._all = [self._create(self._options)]
@@ -282,6 +293,7 @@ class TasksPoseSource:
         """Start frame `self._frames` on its phase's landmarker in each tile the schedule runs."""
         i, phase = self._frames, self._frames % self._phases
         self._frames += 1
+        self._last_ms = int(timestamp_ms)
         jobs = {}
         for k in range(len(self._spans)):
             if self._schedule.runs(k, i):
@@ -307,6 +319,22 @@ class TasksPoseSource:
         result = landmarker.detect_for_video(image, int(timestamp_ms))
         return [_to_array(p, x1 - x0, h) + np.array([x0, 0.0, 0.0]) for p in result.pose_landmarks]
 
+    def take_landmarkers(self, n: int) -> tuple[list, int]:
+        """`n` single-person landmarkers for the follow pass, and the latest timestamp (ms) any of
+        them saw (the follow pass's must be later). This source's own are handed over when they track one person each
+        (they may still be tracking someone: the follower blanks them first), the rest are
+        created; the caller closes them. The source runs no more frames after this."""
+        for workers in self._workers:
+            for worker in workers:
+                worker.shutdown(wait=True)
+        self._workers = []
+        reused = self._all[:n] if self._max_people == 1 else []
+        self._all = self._all[len(reused):]
+        options = dataclasses.replace(self._options, num_poses=1)
+        with quiet_native_stderr(self._quiet):
+            created = [self._create(options) for _ in range(n - len(reused))]
+        return reused + created, self._last_ms
+
     def close(self) -> None:
         for workers in self._workers:
             for worker in workers:
@@ -314,6 +342,7 @@ class TasksPoseSource:
         self._workers = []
         for landmarker in self._all:
             landmarker.close()
+        self._all = []
 
 
 class LegacyPoseSource:
@@ -349,13 +378,16 @@ class LegacyPoseSource:
 
 
 def make_pose_source(max_people: int = MAX_PEOPLE, min_confidence: float = MIN_CONFIDENCE,
-                     quiet: bool = True, tiles: bool = True, phases: int = PHASES) -> PoseSource:
+                     quiet: bool = True, tiles: bool = True, phases: int = PHASES,
+                     search_every: int = SEARCH_EVERY, copy_search_every: int = COPY_SEARCH_EVERY) -> PoseSource:
     """The multi-person Tasks source, or the legacy single-person one if it cannot be built.
     `tiles=False` runs one landmarker on the whole frame: about half the time, but people
     under ~1/3 of the frame height are found late or not at all. `phases`: frames worked on
-    at once (TasksPoseSource)."""
+    at once; `search_every`, `copy_search_every`: how often tiles that track nobody are
+    searched (TasksPoseSource; the choose pass searches all on every frame it sees)."""
     try:
-        return TasksPoseSource(max_people, min_confidence, quiet, tiles, phases=phases)
+        return TasksPoseSource(max_people, min_confidence, quiet, tiles, phases=phases, search_every=search_every,
+                               copy_search_every=copy_search_every)
     except (ImportError, RuntimeError, ValueError, OSError, AttributeError):
         return LegacyPoseSource(min_confidence, quiet)
 
@@ -392,15 +424,6 @@ def blazepose_keypoints(frame: np.ndarray, landmarks: np.ndarray, boxes: np.ndar
     return layouts.to_skeleton17(landmarks, "blazepose33")
 
 
-def _timestamps(fps: float) -> Iterator[int]:
-    """Strictly increasing frame timestamps in ms (MediaPipe's VIDEO mode requires it)."""
-    last, i = -1, 0
-    while True:
-        ms = max(last + 1, round(i * 1000.0 / fps))
-        yield ms
-        last, i = ms, i + 1
-
-
 def follow_person(frames: Iterable[np.ndarray], info: VideoInfo, source: PoseSource,
                   per_person: PerPerson = blazepose_keypoints, person: int | None = None,
                   progress: Callable[[int], None] | None = None,
@@ -418,7 +441,7 @@ def follow_person(frames: Iterable[np.ndarray], info: VideoInfo, source: PoseSou
     in_flight: deque[np.ndarray] = deque()  # BGR frames handed to the source, not yet answered
 
     def rgb_frames() -> Iterator[tuple[np.ndarray, int]]:
-        for frame, ms in zip(frames, _timestamps(info.fps)):
+        for frame, ms in zip(frames, pc.timestamps(info.fps)):
             in_flight.append(frame)
             yield cv2.cvtColor(frame, cv2.COLOR_BGR2RGB), ms
 
@@ -460,6 +483,85 @@ def follow_person(frames: Iterable[np.ndarray], info: VideoInfo, source: PoseSou
     return out17, out33, choice
 
 
+@dataclass(frozen=True)
+class FollowedPerson:
+    """One person of the follow pass: `(T, 17, 3)` px keypoints and `(T, 33, 3)` px raw
+    landmarks (zeros where not found), and whom they are."""
+
+    points: np.ndarray
+    landmarks: np.ndarray
+    choice: PersonChoice
+
+
+def choose_then_follow(frames: Iterable[np.ndarray], info: VideoInfo, source: TasksPoseSource,
+                       ranks: Sequence[int] | None = None, phases: int = PHASES,
+                       progress: Callable[[int], None] | None = None,
+                       params: tr.TrackingParams = tr.DEFAULT_PARAMS, quiet: bool = True,
+                       every: int | None = None) -> list[FollowedPerson]:
+    """Find the people on every `every`-th frame (None: `person_choice.choose_stride` of the
+    clip's length) with the tiled `source` (the choose pass, `detectors.person_choice`), then follow the people of `ranks` (1 = largest x most
+    persistent; None = everyone found) on every frame, one landmark tracker each
+    (`detectors.person_follow`). `frames` (BGR `(H, W, 3)` uint8) are read twice, so they must
+    start over when iterated again (a list, `detectors.video.VideoFrames`). `progress(n)` goes
+    from 0 to about the number of frames over both passes, the choose pass counted as
+    `person_choice.CHOOSE_SHARE` of the work. `source` is used up (closed by the caller).
+    Raises InputError naming the video when nobody, or fewer people than a rank, is found."""
+    share = pc.CHOOSE_SHARE
+    if every is None:
+        every = pc.choose_stride(len(frames) if hasattr(frames, "__len__") else info.frame_count)
+    tracks, sampled = pc.find_people(ST.every_kth(frames, every), info.fps / every, source,
+                                     pc.choose_params(params, every),
+                                     None if progress is None else lambda n: progress(round(share * ((n - 1) * every + 1))))
+    if sampled == 0:
+        raise InputError("video has no decodable frames", info.path)
+    if not tracks:
+        searched = f"the {sampled} frames searched (one in {every})" if every > 1 else f"any of the {sampled} frames"
+        raise InputError(f"no person detected in {searched}", info.path)
+    ranks = list(range(1, len(tracks) + 1)) if ranks is None else [int(r) for r in ranks]
+    for rank in ranks:
+        if rank > len(tracks):
+            raise InputError(f"person {rank} was asked for, but only {len(tracks)} "
+                             f"{'person was' if len(tracks) == 1 else 'people were'} found", info.path)
+    import mediapipe as mp
+
+    landmarkers, seen_ms = source.take_landmarkers(len(ranks) * phases)
+    followers = [pf.PersonFollower(pc.guide_of(tracks[rank - 1], every), info.width, info.height,
+                                   landmarkers[k * phases:(k + 1) * phases], mp, seen_ms)
+                 for k, rank in enumerate(ranks)]
+    after_ms = seen_ms + 2  # room for the black frame a follower may show a landmarker first
+    found: list[list[np.ndarray | None]] = [[] for _ in ranks]
+    at_least = (sampled - 1) * every + 1  # frames in the clip, at least (the choose pass saw every `every`-th)
+    try:
+        rgb = ((cv2.cvtColor(f, cv2.COLOR_BGR2RGB), after_ms + ms) for f, ms in zip(frames, pc.timestamps(info.fps)))
+        for i, poses in enumerate(pf.follow_people(rgb, followers, phases)):
+            for k, pose in enumerate(poses):
+                found[k].append(pose)
+            if progress is not None:
+                progress(round(share * at_least + (1 - share) * (i + 1)))
+        if progress is not None:
+            progress(len(found[0]))
+    finally:
+        for follower in followers:
+            follower.close()
+    scores = tuple(round(t.score * every, 1) for t in tracks)
+    people = []
+    for rank, poses in zip(ranks, found):
+        num_frames = len(poses)
+        frames_found = [t for t, p in enumerate(poses) if p is not None]
+        out33 = np.zeros((num_frames, NUM_LANDMARKS, 3))
+        out17 = np.zeros((num_frames, 17, 3))
+        if frames_found:
+            out33[frames_found] = np.stack([poses[t] for t in frames_found])
+            out17[frames_found] = layouts.to_skeleton17(out33[frames_found], "blazepose33")
+        choice = PersonChoice(person=rank, people=len(tracks), frames_found=len(frames_found), num_frames=num_frames,
+                              first_frame=frames_found[0] if frames_found else 0,
+                              last_frame=frames_found[-1] if frames_found else 0, scores=scores)
+        people.append(FollowedPerson(out17, out33, choice))
+    if not people[0].choice.num_frames:
+        raise InputError("video has no decodable frames on the second reading", info.path)
+    return people
+
+
 class BlazePoseDetector:
     """The default detector: BlazePose landmarks of one tracked person, mapped to 17 joints.
 
@@ -486,16 +588,43 @@ class BlazePoseDetector:
         self.params = params
         self.quiet = quiet
         self.last_choice: PersonChoice | None = None
+        self.last_choices: list[PersonChoice] = []
         self.last_landmarks: np.ndarray | None = None
 
     def detect(self, frames: Iterable[np.ndarray], info: VideoInfo,
                progress: Callable[[int], None] | None = None) -> Keypoints2D:
-        source = make_pose_source(self.max_people, self.min_confidence, self.quiet, self.tiles, self.phases)
+        """Keypoints of the `person` chosen. Frames that can be read twice (a list,
+        `detectors.video.VideoFrames`) are chosen from, then followed (`choose_then_follow`);
+        a one-shot iterator has every tile track everyone and the choice made at the end
+        (`follow_person`: the way before, about 1.3x the time with people around)."""
+        return self._detect(frames, info, progress, [1 if self.person is None else int(self.person)])[0]
+
+    def detect_all(self, frames: Iterable[np.ndarray], info: VideoInfo,
+                   progress: Callable[[int], None] | None = None) -> list[Keypoints2D]:
+        """Keypoints of every person found, best first (`frames` must be readable twice); after
+        it `last_choices` says whom each is."""
+        if not ST.can_reread(frames):
+            raise ValueError("following every person needs frames that can be read twice")
+        return self._detect(frames, info, progress, None)
+
+    def _detect(self, frames: Iterable[np.ndarray], info: VideoInfo, progress: Callable[[int], None] | None,
+                ranks: list[int] | None) -> list[Keypoints2D]:
+        choose = ST.can_reread(frames)  # else the frames can be read once only: the way before
+        source = make_pose_source(self.max_people, self.min_confidence, self.quiet, self.tiles, self.phases,
+                                  *((1, 1) if choose else (SEARCH_EVERY, COPY_SEARCH_EVERY)))
         try:
-            points, landmarks, choice = follow_person(frames, info, source, blazepose_keypoints,
-                                                      self.person, progress, self.params)
+            if choose and isinstance(source, TasksPoseSource):
+                people = choose_then_follow(frames, info, source, ranks, self.phases, progress, self.params,
+                                            self.quiet)
+            elif ranks is not None and len(ranks) == 1:
+                people = [FollowedPerson(*follow_person(frames, info, source, blazepose_keypoints, ranks[0],
+                                                        progress, self.params))]
+            else:
+                raise InputError("following every person needs the mediapipe Tasks API, which did not load", info.path)
         finally:
             source.close()
-        self.last_choice, self.last_landmarks = choice, landmarks
-        return Keypoints2D(points=points, fps=info.fps, image_size=(info.width, info.height),
-                           source=f"blazepose ({source.description}) {info.path.name}: {choice.summary()}")
+        self.last_choices = [p.choice for p in people]
+        self.last_choice, self.last_landmarks = people[0].choice, people[0].landmarks
+        return [Keypoints2D(points=p.points, fps=info.fps, image_size=(info.width, info.height),
+                            source=f"blazepose ({source.description}) {info.path.name}: {p.choice.summary()}")
+                for p in people]

@@ -29,7 +29,8 @@ def detection_stride(video_fps: float, detect_fps: float | None) -> int:
 
 
 class EveryKth:
-    """Iterate over every k-th item of `frames` (0, k, 2k, ...) and count all of them in `total`."""
+    """Iterate over every k-th item of `frames` (0, k, 2k, ...) and count all of them in `total`.
+    Iterating again starts over when `frames` does (see `can_reread`)."""
 
     def __init__(self, frames: Iterable, k: int):
         if k < 1:
@@ -43,6 +44,24 @@ class EveryKth:
             self.total = i + 1
             if i % self.k == 0:
                 yield frame
+
+
+def can_reread(frames: Iterable) -> bool:
+    """Whether iterating `frames` again starts from the first frame again (a list,
+    `detectors.video.VideoFrames`, an EveryKth of one), rather than going on where a used-up
+    iterator stopped."""
+    if isinstance(frames, EveryKth):
+        return can_reread(frames._frames)
+    return not isinstance(frames, Iterator)
+
+
+def every_kth(frames: Iterable, k: int) -> Iterable:
+    """Every k-th of `frames` (0, k, 2k, ...): `frames.every(k)` where it has one (a video
+    decoder then skips converting the others), else an EveryKth."""
+    if isinstance(frames, EveryKth):
+        return every_kth(frames._frames, frames.k * k)
+    every = getattr(frames, "every", None)
+    return every(k) if callable(every) else EveryKth(frames, k)
 
 
 def interpolate_keypoints(detected: np.ndarray, k: int, total: int) -> np.ndarray:
@@ -69,33 +88,47 @@ def interpolate_keypoints(detected: np.ndarray, k: int, total: int) -> np.ndarra
 
 
 def detect_strided(detector, frames: Iterable[np.ndarray], info, stride: int,
-                   progress: Callable[[int], None] | None = None) -> Keypoints2D:
-    """`detector.detect` on every `stride`-th of `frames`, interpolated back to every frame.
+                   progress: Callable[[int], None] | None = None, every_person: bool = False):
+    """`detector.detect` on every `stride`-th of `frames`, interpolated back to every frame
+    (`every_person`: `detector.detect_all`, a list of Keypoints2D, best first).
 
     The detector's tracking limits (`params`, if it has them) are rescaled to the stride
-    (`tracking.params_for_stride`), and its `last_choice` counts are restated in video frames;
-    `progress(n)` gets the number of video frames read so far. `detector` must be this video's
-    own (it is changed). `info` is the video's VideoInfo; the detector sees fps / stride.
+    (`tracking.params_for_stride`), and its `last_choice` (`last_choices`) counts are restated
+    in video frames; `progress(n)` gets the work done so far in video frames. `detector` must
+    be this video's own (it is changed). `info` is the video's VideoInfo; the detector sees
+    fps / stride.
     """
     every = EveryKth(frames, stride)
     if stride > 1 and hasattr(detector, "params"):  # tracking limits are per detection step
         from detectors.tracking import params_for_stride
 
         detector.params = params_for_stride(detector.params, stride)
-    kp = detector.detect(every, replace(info, fps=info.fps / stride),
-                         None if progress is None else lambda n: progress(every.total))
-    if stride == 1:
-        return kp
-    kp = Keypoints2D(points=interpolate_keypoints(kp.points, stride, every.total), fps=info.fps,
-                     image_size=kp.image_size,
-                     source=f"{kp.source} (detected on every {_ordinal(stride)} frame, rest interpolated)")
-    choice = getattr(detector, "last_choice", None)
-    if hasattr(choice, "first_frame"):  # its counts are in detections; say them in video frames
-        found = np.flatnonzero(np.any(kp.confidence > 0, axis=1))
-        detector.last_choice = replace(choice, num_frames=kp.num_frames, frames_found=len(found),
-                                       first_frame=int(found[0]) if len(found) else 0,
-                                       last_frame=int(found[-1]) if len(found) else 0)
-    return kp
+    # progress: n of the detector's frames (each one `stride` video frames; a detector that reads
+    # the frames twice counts both readings in the same n)
+    detect = detector.detect_all if every_person else detector.detect
+    kps = detect(every, replace(info, fps=info.fps / stride), None if progress is None else lambda n: progress(n * stride))
+    kps = list(kps) if every_person else [kps]
+    if stride > 1:
+        kps = [Keypoints2D(points=interpolate_keypoints(kp.points, stride, every.total), fps=info.fps,
+                           image_size=kp.image_size,
+                           source=f"{kp.source} (detected on every {_ordinal(stride)} frame, rest interpolated)")
+               for kp in kps]
+        choices = getattr(detector, "last_choices", None) or [getattr(detector, "last_choice", None)]
+        restated = [_in_video_frames(choice, kp) for choice, kp in zip(choices, kps)]
+        if hasattr(detector, "last_choice"):
+            detector.last_choice = restated[0]
+        if hasattr(detector, "last_choices"):
+            detector.last_choices = restated
+    return kps if every_person else kps[0]
+
+
+def _in_video_frames(choice, kp: Keypoints2D):
+    """A detector's PersonChoice (counts in detections) restated in the video frames of `kp`."""
+    if not hasattr(choice, "first_frame"):
+        return choice
+    found = np.flatnonzero(np.any(kp.confidence > 0, axis=1))
+    return replace(choice, num_frames=kp.num_frames, frames_found=len(found),
+                   first_frame=int(found[0]) if len(found) else 0, last_frame=int(found[-1]) if len(found) else 0)
 
 
 def _ordinal(n: int) -> str:

@@ -13,6 +13,7 @@ container header).
 
 from __future__ import annotations
 
+import itertools
 import os
 import queue
 import threading
@@ -122,11 +123,18 @@ class _End:
         self.error = error
 
 
-def _reader(opened: _Opened, out: queue.Queue, stop: threading.Event) -> None:
-    """Thread body: decode frames into `out` until the stream ends or `stop` is set."""
+def _reader(opened: _Opened, out: queue.Queue, stop: threading.Event, every: int = 1) -> None:
+    """Thread body: decode every `every`-th frame into `out` until the stream ends or `stop` is
+    set (the others are only grabbed: decoded, not converted to BGR)."""
     end = _End()
     try:
-        while not stop.is_set():
+        for i in itertools.count():
+            if stop.is_set():
+                break
+            if i % every:
+                if not opened.capture.grab():
+                    break
+                continue
             ok, frame = opened.capture.read()
             if not ok or frame is None:
                 break
@@ -149,9 +157,9 @@ def _reader(opened: _Opened, out: queue.Queue, stop: threading.Event) -> None:
             continue
 
 
-def iter_frames(path: str | Path, queue_frames: int = _QUEUE_FRAMES) -> Iterator[np.ndarray]:
-    """Yield the upright BGR frames `(height, width, 3) uint8` of `path`, decoded ahead on a
-    reader thread holding at most `queue_frames` frames.
+def iter_frames(path: str | Path, queue_frames: int = _QUEUE_FRAMES, every: int = 1) -> Iterator[np.ndarray]:
+    """Yield the upright BGR frames `(height, width, 3) uint8` of `path` (every `every`-th:
+    0, k, 2k, ...), decoded ahead on a reader thread holding at most `queue_frames` frames.
 
     The file is opened (and InputError raised, like `open_video`) at the call, not at the first
     `next()`. Closing the generator early (break, exception, garbage collection) stops and joins
@@ -159,13 +167,30 @@ def iter_frames(path: str | Path, queue_frames: int = _QUEUE_FRAMES) -> Iterator
     yields no frame at all.
     """
     path = Path(path)
-    return _frames(path, _open(path), max(1, queue_frames))
+    return _frames(path, _open(path), max(1, queue_frames), max(1, int(every)))
 
 
-def _frames(path: Path, opened: _Opened, queue_frames: int) -> Iterator[np.ndarray]:
+class VideoFrames:
+    """The upright BGR frames `(height, width, 3) uint8` of a video (every `k`-th: 0, k, 2k,
+    ...), decoded afresh by `iter_frames` each time they are iterated, so that a detector can
+    read the clip twice (choose whom to follow, then follow them) with memory staying at a few
+    frames. `every(m)` gives every m-th of these."""
+
+    def __init__(self, path: str | Path, k: int = 1):
+        self.path = Path(path)
+        self.k = max(1, int(k))
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        return iter_frames(self.path, every=self.k)
+
+    def every(self, m: int) -> VideoFrames:
+        return VideoFrames(self.path, self.k * max(1, int(m)))
+
+
+def _frames(path: Path, opened: _Opened, queue_frames: int, every: int = 1) -> Iterator[np.ndarray]:
     frames: queue.Queue = queue.Queue(maxsize=queue_frames)
     stop = threading.Event()
-    thread = threading.Thread(target=_reader, args=(opened, frames, stop),
+    thread = threading.Thread(target=_reader, args=(opened, frames, stop, every),
                               name=f"video-reader:{path.name}", daemon=True)
     thread.start()
     count = 0

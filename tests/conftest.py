@@ -20,3 +20,16 @@ def shared_dir() -> Path:
     if not (SHARED / "data").is_dir():
         pytest.skip("../shared is absent")
     return SHARED
+
+
+def first_frames(video: Path, count: int, start: int = 0) -> list:
+    """Frames `start .. start + count - 1` of `video` (BGR, decoded once; the reader stopped)."""
+    import itertools
+
+    from detectors.video import iter_frames
+
+    frames = iter_frames(video)
+    try:
+        return list(itertools.islice(frames, start, start + count))
+    finally:
+        frames.close()

@@ -7,15 +7,16 @@ y 520-920. Boxes below add a margin of ~30-50 px.
 
 from __future__ import annotations
 
-import itertools
 
 import numpy as np
 import pytest
 
 from detectors.blazepose import BlazePoseDetector, TasksPoseSource, _tasks_bundle
-from detectors.video import iter_frames, open_video
+from detectors.video import open_video
 from model import skeleton as S
 from model.errors import InputError
+
+from conftest import first_frames
 
 MAN = np.array([550, 40, 740, 490])
 WOMAN = np.array([870, 480, 1190, 960])
@@ -27,12 +28,7 @@ J = S.JOINT_INDEX
 def clip(shared_dir):
     """The video, its info, and its frames FIRST .. FIRST + COUNT - 1 (decoded once)."""
     video = shared_dir / "data" / "video" / "sports2d_demo.mp4"
-    frames = iter_frames(video)
-    try:
-        kept = list(itertools.islice(frames, FIRST, FIRST + COUNT))
-    finally:
-        frames.close()
-    return video, open_video(video), kept
+    return video, open_video(video), first_frames(video, COUNT, FIRST)
 
 
 def _inside(xy: np.ndarray, box: np.ndarray) -> bool:
@@ -138,11 +134,7 @@ def test_a_person_across_both_tiles_is_tracked_by_one_tile_at_a_time(shared_dir,
     image tiles (x 0-994 and 774-1768): one track, and about one tile run per frame (before
     detectors/tile_schedule.py both tiles tracked him on every frame: 78 runs for 39 frames)."""
     video = shared_dir / "data" / "video" / "sports2d_demo.mp4"
-    frames = iter_frames(video)
-    try:
-        first = list(itertools.islice(frames, 39))
-    finally:
-        frames.close()
+    first = first_frames(video, 39)
     shift = 241
     moved = [np.concatenate([np.zeros_like(f[:, :shift]), f[:, :-shift]], axis=1) for f in first]
     runs = []
