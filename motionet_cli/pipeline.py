@@ -87,6 +87,7 @@ class DetectorOptions:
     person: int | None = None
     detect_fps: float | None = None  # run the detector at most this often; None = every frame
     max_people: int | None = None  # BlazePose: people tracked per tile; None = the detector's choice
+    every_person: bool = False  # --person all: follow everyone found (person is then None)
     parallel_frames: int | None = None  # BlazePose: frames worked on at once; None = its default
 
 
@@ -441,10 +442,69 @@ def estimate_motion(
     reporter: Reporter,
 ) -> tuple[Motion, MotionReport, float, float]:
     """Network + post-processing. Returns (motion, report, network seconds, post seconds)."""
-    height_m, height_default = resolve_height(options.height_m)
-    focal_px, focal_default = resolve_focal(options.focal_px, kp.image_size)
+    return estimate_motions([kp], predictor, options, reporter)[0]
 
-    t0 = time.perf_counter()
+
+def estimate_motions(
+    kps: Sequence[Keypoints2D],
+    predictor: Predictor,
+    options: PipelineOptions,
+    reporter: Reporter,
+) -> list[tuple[Motion, MotionReport, float, float]]:
+    """`estimate_motion` for people filmed together (`--person all`): each lifted by the
+    network on its own, then all placed in one world frame with a common floor
+    (`world.to_world_shared`: the first person at the origin), then each person's feet pinned."""
+    height_m, height_default = resolve_height(options.height_m)
+    lifted = []
+    for kp in kps:
+        focal_px, focal_default = resolve_focal(options.focal_px, kp.image_size)
+        t0 = time.perf_counter()
+        motion, rescaled = _lift(kp, predictor, height_m, focal_px, reporter)
+        lifted.append((motion, rescaled, focal_px, focal_default, _reprojection(predictor), time.perf_counter() - t0))
+
+    from model.postprocess import world
+
+    t1 = time.perf_counter()
+    motions = [m for m, *_ in lifted]
+    if options.camera_space:
+        placed, alignment = [world.camera_space(m)[0] for m in motions], world.camera_space(motions[0])[1]
+    else:
+        placed, alignment = world.to_world_shared(motions)
+    place_s = (time.perf_counter() - t1) / len(motions)
+    out = []
+    for motion, (_, rescaled, focal_px, focal_default, reprojection, net_s) in zip(placed, lifted, strict=True):
+        t2 = time.perf_counter()
+        # no floor in camera space: each pin keeps its own mean height
+        ground_y = None if options.camera_space else world.standing_ankle_height(motion.bones)
+        ik_report = None
+        if options.foot_ik:
+            from model.postprocess.foot_ik import foot_ik
+
+            motion, ik_report = foot_ik(motion, ground_y=ground_y)
+        try:
+            motion.check_finite()
+        except ValueError as exc:
+            raise PipelineError(f"the estimated motion is unusable: {exc}") from exc
+        report = MotionReport(
+            height_m=height_m,
+            height_is_default=height_default,
+            focal_px=focal_px,
+            focal_is_default=focal_default,
+            rescaled=rescaled,
+            world_aligned=not options.camera_space,
+            foot_ik=options.foot_ik,
+            world_alignment=alignment,
+            foot_ik_report=ik_report,
+            reprojection=reprojection,
+        )
+        out.append((motion, report, net_s, place_s + time.perf_counter() - t2))
+    return out
+
+
+def _lift(kp: Keypoints2D, predictor: Predictor, height_m: float, focal_px: float,
+          reporter: Reporter) -> tuple[Motion, bool]:
+    """The network's camera-frame motion of one person, at `height_m` (and whether it had to
+    be rescaled to it)."""
     T = kp.num_frames
     with reporter.stage("network", total=T) as update:
 
@@ -454,50 +514,15 @@ def estimate_motion(
 
         motion = predictor.predict(kp, focal_px=focal_px, height_m=height_m, progress=network_progress)
         update(T, T)
-    t1 = time.perf_counter()
     try:  # before post-processing too: NaN would surface there as an opaque LinAlgError
         motion.check_finite()
     except ValueError as exc:
         raise PipelineError(f"the network's motion is unusable: {exc}") from exc
-
-    from model.postprocess import world
-
-    rescaled = False
     if abs(S.stature(motion.bones) - height_m) > HEIGHT_TOLERANCE * height_m:
         from model.postprocess.height import scale_to_height
 
-        motion = scale_to_height(motion, height_m)
-        rescaled = True
-    if options.camera_space:
-        motion, alignment = world.camera_space(motion)
-        ground_y = None  # no floor in camera space: each pin keeps its own mean height
-    else:
-        motion, alignment = world.to_world(motion)
-        ground_y = world.standing_ankle_height(motion.bones)
-    ik_report = None
-    if options.foot_ik:
-        from model.postprocess.foot_ik import foot_ik
-
-        motion, ik_report = foot_ik(motion, ground_y=ground_y)
-    try:
-        motion.check_finite()
-    except ValueError as exc:
-        raise PipelineError(f"the estimated motion is unusable: {exc}") from exc
-    t2 = time.perf_counter()
-
-    report = MotionReport(
-        height_m=height_m,
-        height_is_default=height_default,
-        focal_px=focal_px,
-        focal_is_default=focal_default,
-        rescaled=rescaled,
-        world_aligned=not options.camera_space,
-        foot_ik=options.foot_ik,
-        world_alignment=alignment,
-        foot_ik_report=ik_report,
-        reprojection=_reprojection(predictor),
-    )
-    return motion, report, t1 - t0, t2 - t1
+        return scale_to_height(motion, height_m), True
+    return motion, False
 
 
 def _reprojection(predictor: Predictor) -> tuple[float, float] | None:
@@ -537,30 +562,53 @@ def write_outputs(
     Keypoint files are named `<keypoints_stem>_<frame:012d>_keypoints.json`, as OpenPose names
     them after the video. Returns every path written, outputs first.
     """
+    return write_people_outputs([PersonOutputs(motion, tuple(outputs), keypoints, keypoints_dir, keypoints_stem)],
+                                units)[0]
+
+
+@dataclass(frozen=True)
+class PersonOutputs:
+    """One person's motion and where it goes (see `write_outputs`)."""
+
+    motion: Motion
+    outputs: tuple[Path, ...]
+    keypoints: Keypoints2D | None = None
+    keypoints_dir: Path | None = None
+    keypoints_stem: str | None = None
+
+
+def write_people_outputs(people: Sequence[PersonOutputs], units: str) -> list[tuple[Path, ...]]:
+    """`write_outputs` for several people of one input, all or nothing across all of them.
+    Returns each person's paths written, outputs first."""
     from .export import export_motion
 
     moves: list[tuple[Path, Path]] = []  # (staged, final)
+    owners: list[int] = []  # the person each move is for
     with _staging_dirs() as staging:
-        for target in outputs:
-            target.parent.mkdir(parents=True, exist_ok=True)
-            stage = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent))
-            staging.append(stage)
-            export_motion(motion, stage / target.name, units=units)
-            written = sorted(stage.iterdir(), key=lambda p: (p.name != target.name, p.name))
-            moves.extend((p, target.parent / p.name) for p in written)
-        if keypoints is not None and keypoints_dir is not None:
-            from detectors.openpose_json import write_openpose_dir
+        for k, person in enumerate(people):
+            for target in person.outputs:
+                target.parent.mkdir(parents=True, exist_ok=True)
+                stage = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent))
+                staging.append(stage)
+                export_motion(person.motion, stage / target.name, units=units)
+                written = sorted(stage.iterdir(), key=lambda p: (p.name != target.name, p.name))
+                moves.extend((p, target.parent / p.name) for p in written)
+                owners.extend([k] * len(written))
+            kp_dir = person.keypoints_dir
+            if person.keypoints is not None and kp_dir is not None:
+                from detectors.openpose_json import write_openpose_dir
 
-            keypoints_dir.parent.mkdir(parents=True, exist_ok=True)
-            stage = Path(tempfile.mkdtemp(prefix=f".{keypoints_dir.name}.", suffix=".partial", dir=keypoints_dir.parent))
-            staging.append(stage)
-            write_openpose_dir(keypoints, stage / keypoints_dir.name, stem=keypoints_stem or keypoints_dir.name)
-            moves.append((stage / keypoints_dir.name, keypoints_dir))
+                kp_dir.parent.mkdir(parents=True, exist_ok=True)
+                stage = Path(tempfile.mkdtemp(prefix=f".{kp_dir.name}.", suffix=".partial", dir=kp_dir.parent))
+                staging.append(stage)
+                write_openpose_dir(person.keypoints, stage / kp_dir.name, stem=person.keypoints_stem or kp_dir.name)
+                moves.append((stage / kp_dir.name, kp_dir))
+                owners.append(-1)  # not listed among the outputs
         for staged, final in moves:
             if staged.is_dir() and final.is_dir():
                 final.rmdir()  # validated empty by plan_jobs; os.replace cannot replace a folder
             os.replace(staged, final)
-    return tuple(final for _, final in moves if final != keypoints_dir)
+    return [tuple(final for (_, final), owner in zip(moves, owners) if owner == k) for k in range(len(people))]
 
 
 # ---------------------------------------------------------------------------------- whole runs
@@ -601,8 +649,11 @@ def make_detector(options: DetectorOptions) -> Detector:
     or --person fails fast (InputError from `detectors.base.make_detector`)."""
     from detectors.base import make_detector as _make
 
+    max_people = options.max_people
+    if options.every_person and max_people is None:
+        max_people = 2  # the choose pass then finds people who share a tile with someone else
     return _make(options.name, model_path=options.model_path, person=options.person,
-                 max_people=options.max_people, parallel_frames=options.parallel_frames)
+                 max_people=max_people, parallel_frames=options.parallel_frames)
 
 
 def run_video(
@@ -618,14 +669,16 @@ def run_video(
     """Video file -> outputs. `info` is the VideoInfo from `check_video`, `detector` one from
     `make_detector` (fresh per video), `person` the --person it was made with; `detect_fps`
     runs the detector at most that often (`detectors.stride`), None on every frame."""
-    from detectors.video import iter_frames
+    from detectors.video import VideoFrames
 
     t0 = time.perf_counter()
     total = int(getattr(info, "frame_count", 0) or 0)  # the container's estimate
     stride = ST.detection_stride(info.fps, detect_fps)
     with reporter.stage(f"detecting {job.input.name}", total=total) as update:
-        # progress(n): video frames read so far, which may overrun the container's estimate.
-        kp = ST.detect_strided(detector, iter_frames(job.input), info, stride,
+        # The frames may be read twice (BlazePose chooses whom to follow, then follows them);
+        # progress(n): the share of that work done, in video frames, which may overrun the
+        # container's estimate.
+        kp = ST.detect_strided(detector, VideoFrames(job.input), info, stride,
                                lambda n: update(n, max(total, n)))
     choice = getattr(detector, "last_choice", None)  # detectors.blazepose.PersonChoice, if any
     t1 = time.perf_counter()
@@ -653,6 +706,62 @@ def run_video(
         outputs=outputs,
         keypoints_dir=job.keypoints_dir,
     )
+
+
+def person_paths(paths: Sequence[Path], person: int) -> tuple[Path, ...]:
+    """The outputs of the `person`-th person (from 1) with `--person all`: `out/clip.bvh` ->
+    `out/clip_person1.bvh`, ..."""
+    return tuple(p.with_name(f"{p.stem}_person{person}{p.suffix}") for p in paths)
+
+
+def run_video_people(
+    job: Job,
+    info: VideoInfo,
+    detector: Detector,
+    predictor: Predictor,
+    options: PipelineOptions,
+    reporter: Reporter,
+    detect_fps: float | None = None,
+) -> list[PipelineResult]:
+    """`--person all`: video file -> one set of outputs per person found, best first
+    (`person_paths`; keypoints into `--save-keypoints DIR/person1`, ...), all people in one world
+    frame with a common floor (`estimate_motions`), written all or nothing. The detection time
+    is charged to the first person's timings."""
+    from detectors.video import VideoFrames
+
+    t0 = time.perf_counter()
+    total = int(getattr(info, "frame_count", 0) or 0)
+    stride = ST.detection_stride(info.fps, detect_fps)
+    with reporter.stage(f"detecting {job.input.name}", total=total) as update:
+        kps = ST.detect_strided(detector, VideoFrames(job.input), info, stride,
+                                lambda n: update(n, max(total, n)), every_person=True)
+    choices = list(getattr(detector, "last_choices", []))
+    t1 = time.perf_counter()
+
+    estimated = estimate_motions(kps, predictor, options, reporter)
+
+    t2 = time.perf_counter()
+    people = [PersonOutputs(motion, person_paths(job.outputs, k), kp,
+                            None if job.keypoints_dir is None else job.keypoints_dir / f"person{k}",
+                            f"{job.input.stem}_person{k}")
+              for k, (kp, (motion, *_)) in enumerate(zip(kps, estimated, strict=True), start=1)]
+    written = write_people_outputs(people, options.units)
+    export_s = (time.perf_counter() - t2) / len(people)
+
+    results = []
+    for k, (kp, (motion, report, net_s, post_s), outputs) in enumerate(zip(kps, estimated, written, strict=True), start=1):
+        choice = choices[k - 1] if k - 1 < len(choices) else None
+        results.append(PipelineResult(
+            input=job.input, kind="video", source=kp.source or getattr(detector, "name", "detector"),
+            frames=kp.num_frames, input_fps=float(kp.fps), output_fps=float(motion.fps),
+            image_size=tuple(kp.image_size), person=k,
+            person_choice=choice.summary() if hasattr(choice, "summary") else None,
+            frames_missing=kp.frames_missing(), report=report,
+            timings=StageTimings(keypoints_s=t1 - t0 if k == 1 else 0.0, network_s=net_s, postprocess_s=post_s,
+                                 export_s=export_s),
+            outputs=outputs, keypoints_dir=people[k - 1].keypoints_dir,
+        ))
+    return results
 
 
 def read_keypoints(folder: Path, kopts: KeypointsOptions) -> Keypoints2D:

@@ -603,3 +603,31 @@ def test_refine_is_on_by_default_and_no_refine_keeps_the_network_output(tmp_path
             rotations[flag] = z["rotations"]
     angle = 2 * np.arccos(np.clip(np.abs(np.sum(rotations["--refine"] * rotations["--no-refine"], axis=-1)), 0, 1))
     assert np.degrees(angle).max() > 1.0
+
+
+def test_person_all_writes_one_output_per_person_and_summarises_each(tmp_path, capsys, predictor):
+    clip = write_fake_video(tmp_path / "clip.mp4", 5)
+    code, out, err = run(capsys, "video", clip, "-o", f"{tmp_path / 'out'}/", "-o", tmp_path / "scene.npz",
+                         "--person", "all", "--save-keypoints", tmp_path / "kp")
+    assert code == 0, err
+    for k in (1, 2):
+        assert (tmp_path / "out" / f"clip_person{k}.bvh").is_file()
+        assert (tmp_path / f"scene_person{k}.npz").is_file()
+        assert len(list((tmp_path / "kp" / f"person{k}").glob(f"clip_person{k}_*_keypoints.json"))) == 5
+    assert not (tmp_path / "out" / "clip.bvh").exists()
+    assert len(predictor.calls) == 2  # the network ran once per person
+    assert out.count("clip_person1.bvh") == 1 and out.count("clip_person2.bvh") == 1  # a summary each
+    assert not list(tmp_path.rglob("*.partial"))
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--person", "two"], ["--person", "'all'"]),
+    (["--person", "0"], ["--person", "from 1"]),
+    (["--person", "all", "--preview", "p.mp4"], ["--preview", "--person all"]),
+    (["--person", "all", "--detector", "onnx"], ["--person all", "blazepose"]),
+])
+def test_person_all_and_bad_person_values_are_one_line_errors(tmp_path, capsys, predictor, args, words):
+    clip = write_fake_video(tmp_path / "clip.mp4", 3)
+    code, _, err = run(capsys, "video", clip, "-o", tmp_path / "a.bvh", *args)
+    assert_one_line_error(code, err, *words)
+    assert not (tmp_path / "a.bvh").exists()

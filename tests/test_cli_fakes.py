@@ -99,11 +99,23 @@ def install_fake_video_stack(monkeypatch, predictor: FakePredictor, on_frame: Ca
         for _ in range(n):
             yield np.zeros((4, 4, 3), np.uint8)
 
+    class VideoFrames:  # detectors.video.VideoFrames: read afresh on each iteration
+        def __init__(self, path, k=1):
+            self.path = path
+
+        def __iter__(self):
+            return iter_frames(self.path)
+
     class Detector:
         made: list[dict] = []  # the make_detector arguments of every detector made
 
         def __init__(self, person):
             self.person = person
+
+        def detect_all(self, frames, info, progress):
+            """Two people: the fake keypoints, and a copy of them (BlazePoseDetector.detect_all)."""
+            one = self.detect(frames, info, progress)
+            return [one, fake_keypoints(one.num_frames, fps=info.fps, size=(info.width, info.height))]
 
         def detect(self, frames, info, progress):
             n = 0
@@ -121,6 +133,7 @@ def install_fake_video_stack(monkeypatch, predictor: FakePredictor, on_frame: Ca
     video_mod = types.ModuleType("detectors.video")
     video_mod.open_video = open_video
     video_mod.iter_frames = iter_frames
+    video_mod.VideoFrames = VideoFrames
     base_mod = types.ModuleType("detectors.base")
     base_mod.make_detector = make_detector
     base_mod.made = Detector.made

@@ -9,6 +9,7 @@ root (rotation pre-multiplied, position transformed); local joint rotations are 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -196,33 +197,56 @@ def to_world(
     (c) A yaw about Y turns the body's forward direction at frame 0 onto +Z.
     (d) The root at frame 0 goes to X = Z = 0.
     """
+    (out,), align = to_world_shared([motion], camera_up, contact_threshold, min_extent_m)
+    return out, align
+
+
+def to_world_shared(
+    motions: Sequence[Motion],
+    camera_up: np.ndarray | None = None,
+    contact_threshold: float = 0.5,
+    min_extent_m: float = 0.3,
+) -> tuple[list[Motion], WorldAlignment]:
+    """Camera-frame Motions of people filmed together -> one Y-up world frame for all, and the
+    transform applied to each (`to_world` for one person).
+
+    The floor is fitted to the contact ankles of everyone (several people spread the points
+    over more of the floor than one does), so they all stand on Y = 0 as far as the network's
+    depths agree; Y = 0 lies below it by the first person's ankle height; the first person
+    starts at X = Z = 0 facing +Z, and the others keep where they were relative to them.
+    """
+    if not motions:
+        raise ValueError("no motion to place")
     up = np.array([0.0, 1.0, 0.0]) if camera_up is None else np.asarray(camera_up, dtype=np.float64)
     if up.shape != (3,) or not np.all(np.isfinite(up)) or np.linalg.norm(up) < 1e-9:
         raise ValueError(f"camera_up must be a finite non-zero 3-vector, got {camera_up!r}")
     up = up / np.linalg.norm(up)
-    T = motion.num_frames
-    if T == 0:
-        return motion, WorldAlignment.identity()
+    first = motions[0]
+    if first.num_frames == 0:
+        return list(motions), WorldAlignment.identity()
 
-    pos = motion.positions()  # (T, 17, 3)
-    ankles = pos[:, _FEET]  # (T, 2, 3)
-    contact = np.asarray(motion.contacts) > contact_threshold  # (T, 2)
-    hint = np.mean(pos[:, _HEAD] - ankles.mean(axis=1), axis=0)
-    fit = fit_ground(ankles[contact], up, up_hint=hint, min_extent_m=min_extent_m)
+    ankles, contacts = [], []
+    for m in motions:
+        a = m.positions()[:, _FEET]  # (T, 2, 3)
+        ankles.append(a)
+        contacts.append(a[np.asarray(m.contacts) > contact_threshold])
+    pos = first.positions()  # (T, 17, 3)
+    hint = np.mean(pos[:, _HEAD] - ankles[0].mean(axis=1), axis=0)
+    fit = fit_ground(np.concatenate(contacts), up, up_hint=hint, min_extent_m=min_extent_m)
     normal = fit.normal
     ankle_level = fit.ankle_height
     used = int(fit.inliers.sum())
     if used == 0:
-        ankle_level = float(np.percentile((ankles @ normal).min(axis=1), 10.0))
-    floor = ankle_level - standing_ankle_height(motion.bones)
+        ankle_level = float(np.percentile((ankles[0] @ normal).min(axis=1), 10.0))
+    floor = ankle_level - standing_ankle_height(first.bones)
 
     level = rotations_between(normal[None], np.array([[0.0, 1.0, 0.0]]))[0]
-    yaw = _forward_yaw(level * Q.to_scipy(motion.rotations[0, 0]))
+    yaw = _forward_yaw(level * Q.to_scipy(first.rotations[0, 0]))
     rot = yaw * level
-    root0 = rot.apply(np.asarray(motion.root_positions[0], dtype=np.float64))
+    root0 = rot.apply(np.asarray(first.root_positions[0], dtype=np.float64))
     # R maps the normal to +Y, so (R p)_y = p . normal and the floor goes to Y = 0.
     translation = np.array([-root0[0], -floor, -root0[2]])
-    out = transform_motion(motion, rot, translation)
+    out = [transform_motion(m, rot, translation) for m in motions]
     align = WorldAlignment(
         rotation=Q.from_scipy(Rotation.concatenate([rot]), ()), translation=translation,
         ground_normal=normal, ground_method=fit.method, contact_frames_used=used,

@@ -203,7 +203,7 @@ def register(app: typer.Typer) -> None:
 
 def run_jobs(
     jobs: list[Job],
-    run_one: Callable[[Job, Predictor, Reporter], PipelineResult],
+    run_one: Callable[[Job, Predictor, Reporter], PipelineResult | list[PipelineResult]],
     weights: Path | None,
     quiet: bool,
     refine: bool = True,
@@ -225,10 +225,11 @@ def run_jobs(
     load_s = time.perf_counter() - t0
     results = []
     for i, job in enumerate(jobs):
-        result = run_one(job, predictor, reporter)
-        if i == 0:
-            result = dataclasses.replace(result, timings=dataclasses.replace(result.timings, load_s=load_s))
-        results.append(result)
-        if not quiet:
-            print_summary(result)
+        produced = run_one(job, predictor, reporter)  # a list with --person all: one per person
+        for k, result in enumerate(produced if isinstance(produced, list) else [produced]):
+            if i == 0 and k == 0:
+                result = dataclasses.replace(result, timings=dataclasses.replace(result.timings, load_s=load_s))
+            results.append(result)
+            if not quiet:
+                print_summary(result)
     return results

@@ -75,6 +75,9 @@ EPILOG = """\
   [green]motionet video crowd.mp4 -o walker.bvh --person 2 --save-keypoints walker_kp/[/]
       follow the second most prominent person and keep the 2D keypoints as OpenPose JSON
 
+  [green]motionet video crowd.mp4 -o crowd/ --person all[/]
+      every person found: crowd/crowd_person1.bvh, crowd_person2.bvh, ... in one scene
+
   [green]motionet video dance.mp4 -o dance.bvh --preview check.mp4 --plots plots/[/]
       also a side-by-side video and plots to judge the result
 
@@ -103,8 +106,10 @@ def video(
         typer.Option("--detector-model", metavar="FILE", help="Model file for the detector (default: the detector's bundled model).", show_default=False, rich_help_panel=DETECT_PANEL),
     ] = None,
     person: Annotated[
-        int | None,
-        typer.Option("--person", metavar="N", help=PERSON_HELP, show_default=False, rich_help_panel=DETECT_PANEL),
+        str | None,
+        typer.Option("--person", metavar="N|all", help=PERSON_HELP + "; all = every person found, one output each "
+                     "(-o out/ gives out/<video>_person1.bvh, ...), in one world frame with a common floor.",
+                     show_default=False, rich_help_panel=DETECT_PANEL),
     ] = None,
     detect_fps: Annotated[
         float | None,
@@ -144,7 +149,12 @@ def video(
     quiet, debug = effective_flags(quiet, debug)
     # Cheap checks first: option values, then inputs, then every output path.
     options = pipeline_options(height, focal, units, foot_ik, camera_space)
-    check_person(person)
+    every_person = person is not None and person.strip().lower() == "all"
+    rank = None if every_person else parse_person(person)
+    if every_person and detector is not DetectorName.blazepose:
+        raise CliError("--person all works with the blazepose detector only")
+    if every_person and (preview is not None or plots is not None):
+        raise CliError("--preview and --plots show one person; with --person all pass --person N to see person N")
     check_threads(threads)
     if detect_fps is not None and not detect_fps > 0:
         raise CliError(f"--detect-fps must be positive, got {detect_fps}")
@@ -158,15 +168,29 @@ def video(
     jobs = P.plan_jobs(inputs, output, keypoints_dir=save_keypoints, preview=preview, plots_dir=plots)
     P.set_threads(threads)
 
-    det = P.DetectorOptions(name=detector.value, model_path=detector_model, person=person, detect_fps=detect_fps,
-                             max_people=max_people, parallel_frames=parallel_frames)
+    det = P.DetectorOptions(name=detector.value, model_path=detector_model, person=rank, detect_fps=detect_fps,
+                             max_people=max_people, parallel_frames=parallel_frames, every_person=every_person)
     prepared = {job.input: (info, P.make_detector(det)) for job, info in zip(jobs, infos, strict=True)}
 
     def run_one(job: P.Job, predictor: P.Predictor, reporter: Reporter) -> P.PipelineResult:
         info, made = prepared[job.input]
-        return P.run_video(job, info, made, person, predictor, options, reporter, det.detect_fps)
+        if every_person:
+            return P.run_video_people(job, info, made, predictor, options, reporter, det.detect_fps)
+        return P.run_video(job, info, made, rank, predictor, options, reporter, det.detect_fps)
 
     run_jobs(jobs, run_one, weights, quiet, refine)
+
+
+def parse_person(text: str | None) -> int | None:
+    """`--person N` as typed -> N (None when not given); CliError for anything but a count from 1."""
+    if text is None:
+        return None
+    try:
+        person = int(text)
+    except ValueError:
+        raise CliError(f"--person takes a number from 1 or 'all', got {text!r}") from None
+    check_person(person)
+    return person
 
 
 def register(app: typer.Typer) -> None:
