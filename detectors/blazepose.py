@@ -483,6 +483,11 @@ def follow_person(frames: Iterable[np.ndarray], info: VideoInfo, source: PoseSou
     return out17, out33, choice
 
 
+# With `--person all`, people followed in fewer frames than this (0.5 s at 30 fps) are left out:
+# the rest of a track the choose pass split in two, whose person a follower ranked above holds.
+MIN_FRAMES_EACH = 15
+
+
 @dataclass(frozen=True)
 class FollowedPerson:
     """One person of the follow pass: `(T, 17, 3)` px keypoints and `(T, 33, 3)` px raw
@@ -517,6 +522,7 @@ def choose_then_follow(frames: Iterable[np.ndarray], info: VideoInfo, source: Ta
     if not tracks:
         searched = f"the {sampled} frames searched (one in {every})" if every > 1 else f"any of the {sampled} frames"
         raise InputError(f"no person detected in {searched}", info.path)
+    every_person = ranks is None
     ranks = list(range(1, len(tracks) + 1)) if ranks is None else [int(r) for r in ranks]
     for rank in ranks:
         if rank > len(tracks):
@@ -559,6 +565,8 @@ def choose_then_follow(frames: Iterable[np.ndarray], info: VideoInfo, source: Ta
         people.append(FollowedPerson(out17, out33, choice))
     if not people[0].choice.num_frames:
         raise InputError("video has no decodable frames on the second reading", info.path)
+    if every_person:  # fragments of someone followed already, or glimpses, are nobody's motion
+        people = [p for p in people if p.choice.frames_found >= MIN_FRAMES_EACH] or people[:1]
     return people
 
 

@@ -44,6 +44,8 @@ STEP = 0.04  # by at most this share of its width per frame (the landmarker trac
 MASK_MARGIN = 0.5  # re-finding: keep the guide box grown by this share of its height, black the rest
 MATCH_DIST = 1.0  # a pose is the guided person if its box centre is within this many box heights...
 MATCH_IOU = 0.2  # ...or its box overlaps the guide box this much
+SAME_IOU = 0.5  # two followers' poses overlapping this much are one person
+TAKEN_IOU = 0.3  # a lost person is not looked for where their guide overlaps someone followed this much
 LOST_REACH = 30  # frames after the last sighting that a person is still looked for without a guide
 GAP_GROWTH = 0.1  # a pose may be this many box heights further from the last one kept per frame between
 
@@ -113,12 +115,15 @@ class PersonFollower:
         self._mp = mp_module
         self._phases = [_Landmarker(lm, ThreadPoolExecutor(max_workers=1), last_ms=int(seen_ms)) for lm in landmarkers]
         self._last: tuple[int, np.ndarray] | None = None  # (frame, box) of the latest pose kept
+        self._previous: tuple[int, np.ndarray] | None = None  # the one before it
         self.runs = 0  # landmarker calls, for the benches
 
     def _centred(self, cx: float) -> int:
         return int(round(min(max(cx - self.side / 2, 0), self.width - self.side)))
 
-    def plan(self, i: int) -> _Job | None:
+    def plan(self, i: int, taken: Sequence[np.ndarray] = ()) -> _Job | None:
+        """How frame i is run; `taken`: the latest boxes `(4,)` px of the people that followers
+        ranked above this one hold (it does not go looking for someone already followed)."""
         ph = self._phases[i % len(self._phases)]
         if ph.tracking and self._last is not None:
             box = self._last[1]
@@ -134,7 +139,7 @@ class PersonFollower:
         guide = self.guide.box_at(i)
         if guide is None and self._last is not None and i - self._last[0] <= LOST_REACH:
             guide = self._last[1]
-        if guide is None:
+        if guide is None or any(tr.box_iou(guide[None], box[None])[0, 0] > TAKEN_IOU for box in taken):
             return None
         ph.x0 = self._centred(0.5 * (guide[0] + guide[2]))
         return _Job(ph.x0, guide, ph.forget)
@@ -180,8 +185,21 @@ class PersonFollower:
             ph.tracking, ph.forget = False, True
             return None
         ph.tracking = True
-        self._last = (i, box)
+        self._previous, self._last = self._last, (i, box)
         return pose
+
+    def holding(self, i: int) -> np.ndarray | None:
+        """The box `(4,)` px of the latest pose kept if it is at most LOST_REACH frames before
+        frame i, else None."""
+        return None if self._last is None or i - self._last[0] > LOST_REACH else self._last[1]
+
+    def drop(self, i: int) -> None:
+        """Frame i's pose was someone a follower ranked above this one holds: forget it (and
+        whom the landmarker tracks), as if it had been someone else."""
+        ph = self._phases[i % len(self._phases)]
+        ph.tracking, ph.forget = False, True
+        if self._last is not None and self._last[0] == i:
+            self._last = self._previous
 
     def close(self) -> None:
         """Stop the threads and close the landmarkers."""
@@ -193,19 +211,40 @@ class PersonFollower:
 def follow_people(frames: Iterable[tuple[np.ndarray, int]], followers: Sequence[PersonFollower],
                   phases: int) -> Iterator[list[np.ndarray | None]]:
     """Per frame of `(RGB frame (H, W, 3) uint8, timestamp ms)`, in order: each follower's pose
-    `(33, 3)` px or None; up to `phases` frames in flight."""
+    `(33, 3)` px or None; up to `phases` frames in flight.
+
+    `followers` are in rank order. Two of them can come to follow one person (the choose pass
+    may split someone's track in two, say at a flip, and each part's follower tracks them on):
+    a pose that is the same person as one kept by a follower ranked above is dropped, and a
+    follower that has lost its person does not look for them where one ranked above is."""
     pending: deque[tuple[int, list[Future | None]]] = deque()
 
     def collect(i: int, jobs: list[Future | None]) -> list[np.ndarray | None]:
-        return [None if job is None else f.record(i, job.result()) for f, job in zip(followers, jobs)]
+        poses: list[np.ndarray | None] = []
+        kept: list[np.ndarray] = []
+        for f, job in zip(followers, jobs):
+            pose = None if job is None else f.record(i, job.result())
+            if pose is not None:
+                box = tr.boxes_from_points(pose[None])[0]
+                if any(tr.box_iou(box[None], b[None])[0, 0] > SAME_IOU for b in kept):
+                    f.drop(i)
+                    pose = None
+                else:
+                    kept.append(box)
+            poses.append(pose)
+        return poses
 
     for i, (rgb, ms) in enumerate(frames):
         while len(pending) >= max(1, phases):
             yield collect(*pending.popleft())
         jobs: list[Future | None] = []
+        taken: list[np.ndarray] = []
         for f in followers:
-            job = f.plan(i)
+            job = f.plan(i, taken)
             jobs.append(None if job is None else f.submit(i, job, rgb, ms))
+            held = f.holding(i)
+            if held is not None:
+                taken.append(held)
         pending.append((i, jobs))
     while pending:
         yield collect(*pending.popleft())

@@ -31,3 +31,15 @@ def test_a_second_person_keeps_their_place_beside_the_first_on_the_same_floor():
     np.testing.assert_allclose(a.root_positions[0, [0, 2]], 0.0, atol=1e-9)
     b_alone, _ = world.to_world(second)
     assert np.linalg.norm(b_alone.root_positions[0, [0, 2]]) < 1e-9 < np.linalg.norm(b.root_positions[0, [0, 2]]) - 1.0
+
+
+def test_the_floor_is_the_lowest_level_anyone_stands_on():
+    """The Sports2D man stands on a box while the woman walks on the ground: with the first
+    person 0.5 m up, the second stands on Y = 0 and the first 0.5 m above it."""
+    walk = world_walk()
+    on_box = to_camera(walk.with_(root_positions=walk.root_positions + [0.0, 0.5, 0.0]))
+    on_floor = to_camera(walk.with_(root_positions=walk.root_positions + BESIDE))
+    (a, b), _ = world.to_world_shared([on_box, on_floor])
+    (alone,), _ = world.to_world_shared([on_floor])
+    np.testing.assert_allclose(b.positions()[:, :, 1].min(), alone.positions()[:, :, 1].min(), atol=0.01)
+    np.testing.assert_allclose(a.positions()[:, :, 1].min() - b.positions()[:, :, 1].min(), 0.5, atol=0.01)

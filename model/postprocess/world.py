@@ -210,10 +210,13 @@ def to_world_shared(
     """Camera-frame Motions of people filmed together -> one Y-up world frame for all, and the
     transform applied to each (`to_world` for one person).
 
-    The floor is fitted to the contact ankles of everyone (several people spread the points
-    over more of the floor than one does), so they all stand on Y = 0 as far as the network's
-    depths agree; Y = 0 lies below it by the first person's ankle height; the first person
-    starts at X = Z = 0 facing +Z, and the others keep where they were relative to them.
+    The floor's normal is fitted to the first person's contact ankles (as `to_world` does;
+    pooling everyone's fitted one tilted plane through two people whose floors were 0.5 m
+    apart, tests/test_postprocess_world_shared.py); its level is the lowest at which anyone's feet are in contact (the median
+    of their contact ankles along the normal), so someone on a box stands above Y = 0 and the
+    others on it, as far as the network's depths agree; Y = 0
+    lies below that level by the first person's ankle height; the first person starts at
+    X = Z = 0 facing +Z, and the others keep where they were relative to them.
     """
     if not motions:
         raise ValueError("no motion to place")
@@ -232,10 +235,13 @@ def to_world_shared(
         contacts.append(a[np.asarray(m.contacts) > contact_threshold])
     pos = first.positions()  # (T, 17, 3)
     hint = np.mean(pos[:, _HEAD] - ankles[0].mean(axis=1), axis=0)
-    fit = fit_ground(np.concatenate(contacts), up, up_hint=hint, min_extent_m=min_extent_m)
+    fit = fit_ground(contacts[0], up, up_hint=hint, min_extent_m=min_extent_m)
     normal = fit.normal
     ankle_level = fit.ankle_height
     used = int(fit.inliers.sum())
+    if len(motions) > 1 and used:
+        # The floor is the lowest level anyone stands on (someone on a box stands above it).
+        ankle_level = min([ankle_level] + [float(np.median(c @ normal)) for c in contacts[1:] if len(c)])
     if used == 0:
         ankle_level = float(np.percentile((ankles[0] @ normal).min(axis=1), 10.0))
     floor = ankle_level - standing_ankle_height(first.bones)
