@@ -17,8 +17,10 @@ Following one person, not whoever the landmarker finds:
   guide box with everything outside that box (grown by MASK_MARGIN of its height) blacked out,
   so that it finds the chosen person and not a neighbour in the same crop;
 - every pose is checked against the guide box where the choose pass saw the person (within a
-  stride of the frame): a pose elsewhere is someone else, dropped, and the landmarker is made to
-  forget it (a black frame: it then detects afresh on the next one);
+  stride of the frame), and against the last pose kept (MATCH_DIST box heights, plus GAP_GROWTH
+  per frame between: the choose pass's own track of the Sports2D man once jumped to the woman
+  mid-flip): a pose elsewhere is someone else, dropped, and the landmarker is made to forget it
+  (a black frame: it then detects afresh on the next one);
 - frames where the guide has nobody and the person has not been seen for LOST_REACH frames are
   not run at all (before someone walks in, after they leave).
 
@@ -30,7 +32,7 @@ crop depends only on its own earlier answers and the guide, never on timing, so 
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -103,8 +105,8 @@ class _Job:
 
 class PersonFollower:
     """One person's landmarkers. `plan(i)` says how frame i is run (None: not at all),
-    `run(job, rgb, ms)` runs it (on the phase's thread), `record(i, pose)` takes the answer and
-    returns the pose `(33, 3)` px kept for frame i, or None."""
+    `submit(i, job, rgb, ms)` starts it on the phase's thread, `record(i, pose)` takes the
+    answer and returns the pose `(33, 3)` px kept for frame i, or None."""
 
     def __init__(self, guide: Guide, width: int, height: int, landmarkers: Sequence[object], mp_module,
                  seen_ms: int = -1):
@@ -116,7 +118,6 @@ class PersonFollower:
         self._phases = [_Landmarker(lm, ThreadPoolExecutor(max_workers=1), last_ms=int(seen_ms)) for lm in landmarkers]
         self._last: tuple[int, np.ndarray] | None = None  # (frame, box) of the latest pose kept
         self._previous: tuple[int, np.ndarray] | None = None  # the one before it
-        self.runs = 0  # landmarker calls, for the benches
 
     def _centred(self, cx: float) -> int:
         return int(round(min(max(cx - self.side / 2, 0), self.width - self.side)))
@@ -145,7 +146,6 @@ class PersonFollower:
         return _Job(ph.x0, guide, ph.forget)
 
     def submit(self, i: int, job: _Job, rgb: np.ndarray, timestamp_ms: int) -> Future:
-        self.runs += 1
         ph = self._phases[i % len(self._phases)]
         return ph.worker.submit(self._run, ph, job, rgb, int(timestamp_ms))
 
