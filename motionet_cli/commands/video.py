@@ -117,11 +117,11 @@ def video(
     ] = None,
     max_people: Annotated[
         int | None,
-        typer.Option("--max-people", metavar="N", help="People BlazePose tracks at once in each image tile (default: 1, or N for --person N). More finds people who share a tile with someone else, at up to 1.7x the detection time.", show_default=False, rich_help_panel=DETECT_PANEL),
+        typer.Option("--max-people", metavar="N", help="People BlazePose tracks at once in each image tile while it looks for everyone on every 6th frame (default: 1, or N for --person N, 2 for --person all). More finds people who share a tile with someone else.", show_default=False, rich_help_panel=DETECT_PANEL),
     ] = None,
     parallel_frames: Annotated[
         int | None,
-        typer.Option("--parallel-frames", metavar="N", help="BlazePose works on N consecutive frames at once, each image tile's trackers taking turns (default: 2, up to 1.35x faster on two cores, most with one person in view; 1: one tracker per tile, slightly steadier keypoints).", show_default=False, rich_help_panel=DETECT_PANEL),
+        typer.Option("--parallel-frames", metavar="N", help="BlazePose works on N consecutive frames at once, each followed person's trackers taking turns (default: 2, faster on two cores; 1: one tracker per person, slightly steadier keypoints).", show_default=False, rich_help_panel=DETECT_PANEL),
     ] = None,
     save_keypoints: Annotated[
         Path | None,
