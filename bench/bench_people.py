@@ -1,7 +1,8 @@
 """`motionet video` with people around, against the bare BlazePose loop, alternated in one run.
 
     python bench/bench_people.py [--video ../shared/data/video/sports2d_demo.mp4] [--bounce 4]
-                                 [--runs 2] [--threads 2] [--modes default all] [--weights FILE]
+                                 [--runs 2] [--threads 2] [--modes default choose-first all]
+                                 [--weights FILE]
                                  [--json bench/results/people.json]
 
 Clips (written to a temp folder with cv2.VideoWriter, mp4v, except the first):
@@ -17,15 +18,17 @@ less on the written clips than on the original: the `demo` row is there to show 
 Each run times, one after the other, fresh processes:
 - `bare`: OpenCV decode (cv2.VideoCapture.read) + `mp.solutions.pose.Pose(model_complexity=1)`
   on each full frame, nothing else (`--child bare`);
-- `default`: `motionet video CLIP -o OUT.bvh -q --threads N` (one person out: the choose pass
-  over every 6th frame, then one tracker on the chosen person);
+- `default`: `motionet video CLIP -o OUT.bvh -q --threads N` (one person out: one reading of
+  the clip, every image tile tracking everyone, the choice made at the end);
+- `choose-first`: the same with `--choose-first` (the choose pass over every 6th frame, then one
+  tracker on the chosen person; this was `default` when RESULTS section 9 was measured);
 - `all`: `motionet video CLIP -o OUT/ --person all -q --threads N` (every person found, one
   tracker each), on the clips with several people;
 - `before` (with `--before DIR`, a checkout of an earlier commit, e.g. `git worktree add` or
   `git archive | tar -x`): that checkout's `motionet video CLIP -o OUT.bvh`, same options.
 Reported: median wall seconds per clip and mode, and the ratio to the bare loop of the same run
-(median over runs; targets from issue #21: people around, default <= 1.15; one person in view
-<= 1.0; all with three people <= 3.2), and the same ratio of CPU seconds (user + sys of the
+(median over runs; targets from issue #21: people around <= 1.15; one person in view
+<= 1.0; all with three people <= 3.2, for `default` and `choose-first`), and the same ratio of CPU seconds (user + sys of the
 process). The machine may be shared: `machine.other_busy_processes` says with what, and only
 ratios of the same run mean much then. Under load every thread gets a share of a core, so a
 process with more threads than the single-threaded bare loop gets more CPU: the CPU ratio says
@@ -47,6 +50,7 @@ import common  # noqa: E402
 from bench_end_to_end import cli_command, random_weights  # noqa: E402
 
 TARGETS = {("people", "default"): 1.15, ("demo", "default"): 1.15, ("one person", "default"): 1.0,
+           ("people", "choose-first"): 1.15, ("demo", "choose-first"): 1.15, ("one person", "choose-first"): 1.0,
            ("people", "all"): 3.2, ("demo", "all"): 3.2}
 
 
@@ -99,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=2)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--weights", type=Path, default=None)
-    ap.add_argument("--modes", nargs="+", default=["default", "all"], choices=["default", "all", "before"])
+    ap.add_argument("--modes", nargs="+", default=["default", "all"], choices=["default", "choose-first", "all", "before"])
     ap.add_argument("--before", type=Path, default=None, help="a checkout of an earlier commit, for --modes before")
     ap.add_argument("--clips", nargs="+", default=["demo", "people", "one person"],
                     choices=["demo", "people", "one person"])
@@ -138,6 +142,8 @@ def main(argv: list[str] | None = None) -> int:
             if mode == "bare":
                 return me + ["--video", str(clip), "--child", "bare"]
             out = [str(tmp / "all") + "/", "--person", "all"] if mode == "all" else [str(tmp / "out.bvh")]
+            if mode == "choose-first":
+                out.append("--choose-first")
             return cli_command() + ["video", str(clip), "-o", *out, "-q", "--threads", str(args.threads),
                                     "--weights", str(weights)]
 

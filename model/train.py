@@ -22,6 +22,7 @@ from . import losses as L
 from . import skeleton as S
 from .errors import InputError
 from .library import MotionLibrary, build_library
+from .mocap.rig_mapper import read_joint_map
 from .network import MotioNet, NetworkConfig, RotationDiscriminator
 from .sampler import Batch, Sampler, SamplerConfig
 
@@ -68,6 +69,11 @@ class TrainConfig:
     # on time on any machine. `epochs` is then an upper bound.
     minutes: float | None = None
     cache_dir: str | None = None
+    # Random training cameras: "default" (elevation -10..30 degrees, roll ~4, performer on the
+    # optical axis) or "wide" (`camera.WIDE_CAMERAS`: what people film with, issue 18).
+    cameras: str = "default"
+    joint_map: str | None = None  # a TOML/JSON joint map for every training and validation file
+    strict: bool = False  # refuse on the first unusable mocap file instead of skipping it
     weights: L.LossWeights = field(default_factory=L.LossWeights)
 
     def to_dict(self) -> dict:
@@ -126,6 +132,7 @@ class TrainResult:
     last_checkpoint: Path
     best_checkpoint: Path | None
     interrupted: bool
+    skipped: tuple = ()  # model.library.SkippedFile of the training and validation folders
 
 
 class Reporter(Protocol):
@@ -187,6 +194,16 @@ def val_mpjpe_mm(net: nn.Module, batch: Batch) -> float:
 
 
 class Trainer:
+    @staticmethod
+    def sampler_config(config: TrainConfig) -> SamplerConfig:
+        """The training samples' configuration: the default one, with the chosen cameras."""
+        from . import camera as C
+
+        cams = {"default": C.CameraRanges(), "wide": C.WIDE_CAMERAS}
+        if config.cameras not in cams:
+            raise InputError(f"unknown training cameras {config.cameras!r} (use one of: {', '.join(cams)})")
+        return SamplerConfig(camera=cams[config.cameras])
+
     def __init__(self, config: TrainConfig, reporter: Reporter | None = None,
                  library: MotionLibrary | None = None, val_library: MotionLibrary | None = None):
         if config.precision not in PRECISIONS:
@@ -199,13 +216,18 @@ class Trainer:
             backend = "nccl" if torch.cuda.is_available() else "gloo"
             torch.distributed.init_process_group(backend)
         cache = Path(config.cache_dir) if config.cache_dir else None
-        self.library = library or build_library([Path(p) for p in config.data], fps=config.fps, cache_dir=cache)
+        joint_map = read_joint_map(config.joint_map) if config.joint_map else None
+        options = dict(fps=config.fps, cache_dir=cache, joint_map=joint_map, strict=config.strict)
+        self.library = library or build_library([Path(p) for p in config.data], **options)
         self.val_library = val_library
         if self.val_library is None and config.val:
-            self.val_library = build_library([Path(p) for p in config.val], fps=config.fps, cache_dir=cache)
+            self.val_library = build_library([Path(p) for p in config.val], **options)
+        for lib in (self.library, self.val_library):
+            for skip in (lib.skipped if lib is not None else ()):
+                self.reporter.message(f"skipped {skip.path}: {skip.reason}")
         torch.manual_seed(config.seed + self.rank)
         random.seed(config.seed + self.rank)
-        self.sampler = Sampler(self.library, SamplerConfig(), seed=config.seed * 1000 + self.rank)
+        self.sampler = Sampler(self.library, self.sampler_config(config), seed=config.seed * 1000 + self.rank)
         self.net = MotioNet(config.network_config())
         self.disc = RotationDiscriminator(config.network_config())
         self.opt_g = torch.optim.Adam(self.net.parameters(), lr=config.lr, betas=(0.9, 0.999))
@@ -280,7 +302,7 @@ class Trainer:
             # (they would draw the same samples as rank 0 and waste their compute), so they
             # reseed from (seed, rank, step): exact resume for rank 0, deterministic for the rest.
             derived = (self.cfg.seed * 1000 + self.rank) * 1_000_003 + self.step
-            self.sampler = Sampler(self.library, SamplerConfig(), seed=derived)
+            self.sampler = Sampler(self.library, self.sampler_config(self.config), seed=derived)
             torch.manual_seed(derived)
             random.seed(derived)
 
@@ -473,8 +495,9 @@ class Trainer:
             if not interrupted:
                 self.save()
         best = self.out / "best.pt"
+        skipped = self.library.skipped + (self.val_library.skipped if self.val_library is not None else ())
         return TrainResult(self.step, self.step // self.steps_per_epoch, time.perf_counter() - start,
-                           self.best_val, self.out / "last.pt", best if best.exists() else None, False)
+                           self.best_val, self.out / "last.pt", best if best.exists() else None, False, skipped)
 
     def _elapsed_now(self) -> float:
         """Training wall time in seconds: earlier segments plus this one (this process's clock)."""

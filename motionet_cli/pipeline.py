@@ -4,7 +4,11 @@
       -> predictor.predict (camera frame, metres, skeleton at the requested height)
       -> scale_to_height (only if the predictor's skeleton is off the requested height)
       -> to_world (unless camera space) -> foot_ik (if on) -> motion.check_finite()
+      -> export edits (`model.motion_edit`: --start/--end, --fps, --in-place, --tpose-frame)
       -> export to every output, all or nothing
+
+The export edits are one call between the estimate and the exporters, so every format gets
+them; --preview and --plots show the whole estimate, frame for frame with the input.
 
 Validation (`plan_jobs`, `check_video`, `check_keypoints_dir`) runs before any heavy work, so
 a typo in an output path fails in milliseconds, not after minutes of detection. Every write
@@ -30,6 +34,7 @@ from typing import TYPE_CHECKING, Protocol
 from detectors import stride as ST
 from model.keypoints import Keypoints2D
 from model import skeleton as S
+from model.motion_edit import EditReport, ExportEdits, check_edits
 
 from .errors import CliError, PipelineError
 from .progress import Reporter
@@ -39,6 +44,7 @@ if TYPE_CHECKING:  # these pull in torch / OpenCV; keep `motionet --help` fast
     from detectors.video import VideoInfo
     from model.motion import Motion
     from model.postprocess.foot_ik import FootIKReport
+    from model.postprocess.contacts import ContactReport
     from model.postprocess.world import WorldAlignment
 
 
@@ -69,6 +75,8 @@ class PipelineOptions:
     height_m: performer's stature in metres; None -> the model's DEFAULT_HEIGHT_M.
     focal_px: focal length in pixels; None -> `model.camera.default_focal_px` (image diagonal).
     units: BVH length unit, "cm" or "m" (GLB/NPZ are always metres).
+    edits: trim, resampling, in place and T-pose frame, applied to every output
+        (`model.motion_edit`).
     """
 
     height_m: float | None = None
@@ -76,6 +84,7 @@ class PipelineOptions:
     units: str = "cm"
     foot_ik: bool = True
     camera_space: bool = False
+    edits: ExportEdits = ExportEdits()
 
 
 @dataclass(frozen=True)
@@ -141,6 +150,7 @@ class MotionReport:
     foot_ik: bool
     world_alignment: WorldAlignment | None = None  # identity in camera space
     foot_ik_report: FootIKReport | None = None  # None with --no-foot-ik
+    contact_report: ContactReport | None = None  # None in camera space
     # The fit to the 2D keypoints: mean reprojection residual before and after, in units of
     # the clip's 2D body scale; None with --no-refine.
     reprojection: tuple[float, float] | None = None
@@ -165,6 +175,7 @@ class PipelineResult:
     keypoints_dir: Path | None = None
     image_size_estimated: bool = False  # OpenPose input without --image-size
     person_choice: str | None = None  # the detector's account of whom it followed
+    edit_report: EditReport | None = None  # what the export edits did (None: not run)
 
     @property
     def duration_s(self) -> float:
@@ -253,7 +264,7 @@ def plan_jobs(
     subfolder per input when there are several. Raises CliError naming the offending path.
     """
     if not outputs:
-        raise CliError("no output given; pass -o OUT.bvh (or .glb, .npz) or -o FOLDER/")
+        raise CliError("no output given; pass -o OUT.bvh (or .fbx, .glb, .npz) or -o FOLDER/")
     several = len(inputs) > 1
     file_targets = [o for o in outputs if not is_folder_target(o)]
     if several and file_targets:
@@ -452,15 +463,21 @@ def estimate_motions(
     reporter: Reporter,
 ) -> list[tuple[Motion, MotionReport, float, float]]:
     """`estimate_motion` for people filmed together (`--person all`): each lifted by the
-    network on its own, then all placed in one world frame with a common floor
-    (`world.to_world_shared`: the first person at the origin), then each person's feet pinned."""
+    network on its own (keeping that prediction's gravity estimate, `predictor.last_gravity`),
+    then all placed in one world frame with a common floor (`world.to_world_shared`: the first
+    person at the origin, world up the people's gravity estimates pooled by
+    `world.pool_gravity`), then for each person the motion contacts (`add_motion_contacts`)
+    and foot IK that the single-person path runs. One keypoint track gives exactly
+    `estimate_motion`'s result."""
     height_m, height_default = resolve_height(options.height_m)
     lifted = []
     for kp in kps:
         focal_px, focal_default = resolve_focal(options.focal_px, kp.image_size)
         t0 = time.perf_counter()
         motion, rescaled = _lift(kp, predictor, height_m, focal_px, reporter)
-        lifted.append((motion, rescaled, focal_px, focal_default, _reprojection(predictor), time.perf_counter() - t0))
+        gravity = getattr(predictor, "last_gravity", None)  # this person's, read before the next lift
+        lifted.append((motion, rescaled, focal_px, focal_default, _reprojection(predictor), gravity,
+                       time.perf_counter() - t0))
 
     from model.postprocess import world
 
@@ -469,13 +486,20 @@ def estimate_motions(
     if options.camera_space:
         placed, alignment = [world.camera_space(m)[0] for m in motions], world.camera_space(motions[0])[1]
     else:
-        placed, alignment = world.to_world_shared(motions)
+        gravity = world.pool_gravity([g for *_, g, _ in lifted], [m.num_frames for m in motions])
+        placed, alignment = world.to_world_shared(motions, gravity=gravity)
     place_s = (time.perf_counter() - t1) / len(motions)
     out = []
-    for motion, (_, rescaled, focal_px, focal_default, reprojection, net_s) in zip(placed, lifted, strict=True):
+    for motion, (_, rescaled, focal_px, focal_default, reprojection, _, net_s) in zip(placed, lifted, strict=True):
         t2 = time.perf_counter()
-        # no floor in camera space: each pin keeps its own mean height
-        ground_y = None if options.camera_space else world.standing_ankle_height(motion.bones)
+        contact_report = None
+        if options.camera_space:
+            ground_y = None  # no floor in camera space: each pin keeps its own mean height
+        else:
+            from model.postprocess.contacts import add_motion_contacts
+
+            ground_y = world.standing_ankle_height(motion.bones)
+            motion, contact_report = add_motion_contacts(motion, ground_y)
         ik_report = None
         if options.foot_ik:
             from model.postprocess.foot_ik import foot_ik
@@ -495,6 +519,7 @@ def estimate_motions(
             foot_ik=options.foot_ik,
             world_alignment=alignment,
             foot_ik_report=ik_report,
+            contact_report=contact_report,
             reprojection=reprojection,
         )
         out.append((motion, report, net_s, place_s + time.perf_counter() - t2))
@@ -525,6 +550,30 @@ def _lift(kp: Keypoints2D, predictor: Predictor, height_m: float, focal_px: floa
     return motion, False
 
 
+def check_clip_edits(edits: ExportEdits, frames: int, fps: float, what: str | Path) -> None:
+    """CliError naming `what` when --start/--end fall outside a clip of `frames` at `fps`;
+    called as soon as the clip's length is known (the video header, then the keypoints), so a
+    range past the end fails before the network runs."""
+    if frames <= 0 or not fps > 0:
+        return
+    try:
+        check_edits(edits, frames / fps)
+    except ValueError as exc:
+        raise CliError(str(exc), what) from None
+
+
+def edit_for_export(motion: Motion, options: PipelineOptions) -> tuple[Motion, EditReport]:
+    """The export edits (`model.motion_edit.apply_edits`) on the estimated motion: what every
+    exporter writes. In world space --in-place holds the root at X = Z = 0 and the T-pose frame
+    stands on the floor; in camera space both keep the first frame's position."""
+    from model.motion_edit import apply_edits
+
+    try:
+        return apply_edits(motion, options.edits, on_floor=not options.camera_space)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+
+
 def _reprojection(predictor: Predictor) -> tuple[float, float] | None:
     fit = getattr(predictor, "last_refinement", None)  # test doubles may have none
     return None if fit is None else (fit.reprojection_before, fit.reprojection_after)
@@ -552,6 +601,7 @@ def write_outputs(
     keypoints: Keypoints2D | None = None,
     keypoints_dir: Path | None = None,
     keypoints_stem: str | None = None,
+    world_alignment: WorldAlignment | None = None,
 ) -> tuple[Path, ...]:
     """Export `motion` to every output (and the keypoints as OpenPose JSON), all or nothing.
 
@@ -562,8 +612,8 @@ def write_outputs(
     Keypoint files are named `<keypoints_stem>_<frame:012d>_keypoints.json`, as OpenPose names
     them after the video. Returns every path written, outputs first.
     """
-    return write_people_outputs([PersonOutputs(motion, tuple(outputs), keypoints, keypoints_dir, keypoints_stem)],
-                                units)[0]
+    return write_people_outputs([PersonOutputs(motion, tuple(outputs), keypoints, keypoints_dir, keypoints_stem,
+                                               world_alignment)], units)[0]
 
 
 @dataclass(frozen=True)
@@ -575,6 +625,7 @@ class PersonOutputs:
     keypoints: Keypoints2D | None = None
     keypoints_dir: Path | None = None
     keypoints_stem: str | None = None
+    world_alignment: WorldAlignment | None = None  # how the world frame was found (NPZ metadata)
 
 
 def write_people_outputs(people: Sequence[PersonOutputs], units: str) -> list[tuple[Path, ...]]:
@@ -590,7 +641,8 @@ def write_people_outputs(people: Sequence[PersonOutputs], units: str) -> list[tu
                 target.parent.mkdir(parents=True, exist_ok=True)
                 stage = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent))
                 staging.append(stage)
-                export_motion(person.motion, stage / target.name, units=units)
+                world = None if person.world_alignment is None else person.world_alignment.to_dict()
+                export_motion(person.motion, stage / target.name, units=units, world=world)
                 written = sorted(stage.iterdir(), key=lambda p: (p.name != target.name, p.name))
                 moves.extend((p, target.parent / p.name) for p in written)
                 owners.extend([k] * len(written))
@@ -665,28 +717,37 @@ def run_video(
     options: PipelineOptions,
     reporter: Reporter,
     detect_fps: float | None = None,
+    choose_first: bool = False,
 ) -> PipelineResult:
     """Video file -> outputs. `info` is the VideoInfo from `check_video`, `detector` one from
     `make_detector` (fresh per video), `person` the --person it was made with; `detect_fps`
-    runs the detector at most that often (`detectors.stride`), None on every frame."""
-    from detectors.video import VideoFrames
+    runs the detector at most that often (`detectors.stride`), None on every frame.
+
+    `choose_first` (--choose-first) hands the detector frames it can read twice, so BlazePose
+    chooses whom to follow on every 6th frame and then follows only them (faster with people
+    around, slower with one person in view: bench/RESULTS.md section 9); by default the clip is
+    read once and every tile tracks everyone, the choice made at the end."""
+    from detectors.video import VideoFrames, iter_frames
 
     t0 = time.perf_counter()
     total = int(getattr(info, "frame_count", 0) or 0)  # the container's estimate
     stride = ST.detection_stride(info.fps, detect_fps)
     with reporter.stage(f"detecting {job.input.name}", total=total) as update:
-        # The frames may be read twice (BlazePose chooses whom to follow, then follows them);
-        # progress(n): the share of that work done, in video frames, which may overrun the
-        # container's estimate.
-        kp = ST.detect_strided(detector, VideoFrames(job.input), info, stride,
+        # progress(n): video frames read so far (with choose_first, the share of the two passes'
+        # work done, in video frames), which may overrun the container's estimate.
+        frames = VideoFrames(job.input) if choose_first else iter_frames(job.input)
+        kp = ST.detect_strided(detector, frames, info, stride,
                                lambda n: update(n, max(total, n)))
     choice = getattr(detector, "last_choice", None)  # detectors.blazepose.PersonChoice, if any
     t1 = time.perf_counter()
+    check_clip_edits(options.edits, kp.num_frames, kp.fps, job.input)
 
     motion, report, net_s, post_s = estimate_motion(kp, predictor, options, reporter)
 
     t2 = time.perf_counter()
-    outputs = write_outputs(motion, job.outputs, options.units, kp, job.keypoints_dir, job.input.stem)
+    exported, edit_report = edit_for_export(motion, options)
+    outputs = write_outputs(exported, job.outputs, options.units, kp, job.keypoints_dir, job.input.stem,
+                            world_alignment=report.world_alignment)
     outputs += write_views(job, motion, kp, report, reporter, video=job.input)
     t3 = time.perf_counter()
 
@@ -696,7 +757,7 @@ def run_video(
         source=kp.source or getattr(detector, "name", "detector"),
         frames=kp.num_frames,
         input_fps=float(kp.fps),
-        output_fps=float(motion.fps),
+        output_fps=float(exported.fps),
         image_size=tuple(kp.image_size),
         person=person,
         person_choice=choice.summary() if hasattr(choice, "summary") else None,
@@ -705,6 +766,7 @@ def run_video(
         timings=StageTimings(keypoints_s=t1 - t0, network_s=net_s, postprocess_s=post_s, export_s=t3 - t2),
         outputs=outputs,
         keypoints_dir=job.keypoints_dir,
+        edit_report=edit_report,
     )
 
 
@@ -737,29 +799,35 @@ def run_video_people(
                                 lambda n: update(n, max(total, n)), every_person=True)
     choices = list(getattr(detector, "last_choices", []))
     t1 = time.perf_counter()
+    for kp in kps:
+        check_clip_edits(options.edits, kp.num_frames, kp.fps, job.input)
 
     estimated = estimate_motions(kps, predictor, options, reporter)
 
     t2 = time.perf_counter()
-    people = [PersonOutputs(motion, person_paths(job.outputs, k), kp,
+    # The same export edits for everyone (one clip, one time range), so the people stay in step.
+    edited = [edit_for_export(motion, options) for motion, *_ in estimated]
+    people = [PersonOutputs(exported, person_paths(job.outputs, k), kp,
                             None if job.keypoints_dir is None else job.keypoints_dir / f"person{k}",
-                            f"{job.input.stem}_person{k}")
-              for k, (kp, (motion, *_)) in enumerate(zip(kps, estimated, strict=True), start=1)]
+                            f"{job.input.stem}_person{k}", report.world_alignment)
+              for k, (kp, (exported, _), (_, report, *_)) in enumerate(zip(kps, edited, estimated, strict=True),
+                                                                       start=1)]
     written = write_people_outputs(people, options.units)
     export_s = (time.perf_counter() - t2) / len(people)
 
     results = []
-    for k, (kp, (motion, report, net_s, post_s), outputs) in enumerate(zip(kps, estimated, written, strict=True), start=1):
+    for k, (kp, (_, report, net_s, post_s), (exported, edit_report), outputs) in enumerate(
+            zip(kps, estimated, edited, written, strict=True), start=1):
         choice = choices[k - 1] if k - 1 < len(choices) else None
         results.append(PipelineResult(
             input=job.input, kind="video", source=kp.source or getattr(detector, "name", "detector"),
-            frames=kp.num_frames, input_fps=float(kp.fps), output_fps=float(motion.fps),
+            frames=kp.num_frames, input_fps=float(kp.fps), output_fps=float(exported.fps),
             image_size=tuple(kp.image_size), person=k,
             person_choice=choice.summary() if hasattr(choice, "summary") else None,
             frames_missing=kp.frames_missing(), report=report,
             timings=StageTimings(keypoints_s=t1 - t0 if k == 1 else 0.0, network_s=net_s, postprocess_s=post_s,
                                  export_s=export_s),
-            outputs=outputs, keypoints_dir=people[k - 1].keypoints_dir,
+            outputs=outputs, keypoints_dir=people[k - 1].keypoints_dir, edit_report=edit_report,
         ))
     return results
 
@@ -786,10 +854,12 @@ def run_keypoints(
     reporter: Reporter,
 ) -> PipelineResult:
     """Keypoints read from an OpenPose folder (`read_keypoints`, `read_s` seconds) -> outputs."""
+    check_clip_edits(options.edits, kp.num_frames, kp.fps, job.input)
     motion, report, net_s, post_s = estimate_motion(kp, predictor, options, reporter)
 
     t2 = time.perf_counter()
-    outputs = write_outputs(motion, job.outputs, options.units)
+    exported, edit_report = edit_for_export(motion, options)
+    outputs = write_outputs(exported, job.outputs, options.units, world_alignment=report.world_alignment)
     outputs += write_views(job, motion, kp, report, reporter)
     t3 = time.perf_counter()
     return PipelineResult(
@@ -798,7 +868,7 @@ def run_keypoints(
         source=kp.source or "OpenPose JSON",
         frames=kp.num_frames,
         input_fps=float(kp.fps),
-        output_fps=float(motion.fps),
+        output_fps=float(exported.fps),
         image_size=tuple(kp.image_size),
         person=kopts.person,
         frames_missing=kp.frames_missing(),
@@ -806,4 +876,5 @@ def run_keypoints(
         timings=StageTimings(keypoints_s=read_s, network_s=net_s, postprocess_s=post_s, export_s=t3 - t2),
         outputs=outputs,
         image_size_estimated=kopts.image_size is None,
+        edit_report=edit_report,
     )

@@ -8,13 +8,16 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from model import skeleton as S
+
 from .pipeline import PipelineResult
 
 # model.postprocess.world.GroundMethod -> words
 _GROUND_METHODS = {
-    "plane": "floor fitted to the foot contacts",
-    "line": "floor fitted to a line of foot contacts",
-    "camera_up": "too few foot contacts: floor level with the camera",
+    "plane": "up from the floor fitted to the foot contacts",
+    "line": "up from a line of foot contacts and the camera's up axis",
+    "gravity": "up from the estimated gravity",
+    "camera_up": "[yellow]no gravity estimate and too few foot contacts: up is the camera's up axis[/]",
 }
 
 
@@ -34,6 +37,31 @@ def _person(result: PipelineResult) -> str:
     if result.person_choice:
         return f"{asked}: {escape(result.person_choice)}"
     return asked
+
+
+def _root(result: PipelineResult) -> str:
+    """Where the exported root joint is and what its path means, for importers' root-motion
+    settings (Unity's Humanoid "Root Transform Position", Unreal's root motion)."""
+    edits = result.edit_report
+    where = f"{S.EXPORT_NAMES[0]} (the root joint of every output)"
+    if edits is not None and edits.in_place:
+        held = "X = Z = 0" if result.report.world_aligned else "the first frame's X and Z"
+        return f"{where}; in place (--in-place): held at {held}, height kept"
+    if result.report.world_aligned:
+        return f"{where}; carries the root motion: starts at X = Z = 0 facing +Z"
+    return f"{where}; in the camera frame (--camera-space)"
+
+
+def _edit_rows(result: PipelineResult) -> list[tuple[str, str]]:
+    """The export options applied and, when they change it, the frames every output holds."""
+    edits = result.edit_report
+    if edits is None:
+        return []
+    rows = [("export options", "; ".join(edits.applied) if edits.applied else "none")]
+    if (edits.frames_out, edits.fps_out) != (edits.frames_in, edits.fps_in):
+        seconds = edits.frames_out / edits.fps_out
+        rows.append(("output frames", f"{edits.frames_out} at {edits.fps_out:g} fps ({seconds:.2f} s)"))
+    return rows
 
 
 def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
@@ -64,9 +92,23 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
     if r.world_aligned:
         method = getattr(r.world_alignment, "ground_method", None)
         how = _GROUND_METHODS.get(method, method)
+        if method == "gravity":
+            used = getattr(r.world_alignment, "contact_frames_used", 0)
+            how += ", level from the foot contacts" if used else ", level from the lowest ankle (no contacts)"
         rows.append(("space", "world, floor at y = 0" + (f" ({how})" if how else "")))
+        gravity = getattr(r.world_alignment, "gravity", None)
+        if gravity is not None:
+            line = f"pitch {gravity.pitch_deg:+.1f}° (+ looks down), roll {gravity.roll_deg:+.1f}°"
+            agree = getattr(r.world_alignment, "floor_gravity_angle_deg", float("nan"))
+            if agree == agree:  # not NaN: a floor was fitted too
+                line += f"; floor plane {agree:.1f}° from it"
+            rows.append(("camera (estimated)", line))
     else:
         rows.append(("space", "camera (--camera-space)"))
+    contacts = getattr(r, "contact_report", None)
+    if contacts is not None:
+        rows.append(("foot contacts", f"{contacts.from_network} (frame, foot) from the network, "
+                                      f"{contacts.added_from_motion} added where a foot stays still on the floor"))
     if r.reprojection is not None:
         before, after = (100.0 * x for x in r.reprojection)
         rows.append(("2D fit", f"reprojection {before:.1f}% → {after:.1f}% of body size"))
@@ -75,6 +117,8 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
     else:
         line = r.foot_ik_report.summary() if hasattr(r.foot_ik_report, "summary") else "on"
         rows.append(("foot IK", escape(line.removeprefix("foot IK: "))))
+    rows.append(("root", _root(result)))
+    rows.extend(_edit_rows(result))
     stages = [
         ("detect" if result.kind == "video" else "read", t.keypoints_s),
         ("network", t.network_s),

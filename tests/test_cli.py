@@ -156,6 +156,29 @@ def test_max_people_reaches_the_detector(tmp_path, capsys, monkeypatch):
         assert [(m["max_people"], m["parallel_frames"]) for m in made] == [expected], extra
 
 
+def test_video_reads_the_clip_once_unless_choose_first_or_person_all(tmp_path, capsys, monkeypatch):
+    """The default keeps the one-reading path (every tile tracks everyone; faster with one
+    person in view); --choose-first and --person all hand the detector frames it can read
+    twice (choose, then follow)."""
+    install_fake_video_stack(monkeypatch, FakePredictor())
+    seen = sys.modules["detectors.base"].rereadable
+    clip = write_fake_video(tmp_path / "dance.mp4", 5)
+    for extra, expected in (([], [False]), (["--choose-first"], [True]), (["--detect-fps", "15"], [False]),
+                            (["--choose-first", "--detect-fps", "15"], [True]), (["--person", "all"], [True])):
+        seen.clear()
+        out = [f"{tmp_path / 'all'}/"] if "all" in extra else [tmp_path / "a.bvh"]
+        code, _, err = run(capsys, "--quiet", clip, "-o", *out, *extra)
+        assert code == 0, err
+        assert seen == expected, extra
+
+
+def test_choose_first_is_blazepose_only(tmp_path, capsys, predictor):
+    clip = write_fake_video(tmp_path / "clip.mp4", 3)
+    code, _, err = run(capsys, "video", clip, "-o", tmp_path / "a.bvh", "--choose-first", "--detector", "onnx")
+    assert_one_line_error(code, err, "--choose-first", "blazepose")
+    assert not (tmp_path / "a.bvh").exists()
+
+
 @pytest.mark.parametrize("option", ["--max-people", "--parallel-frames"])
 def test_detector_counts_must_be_positive(tmp_path, capsys, predictor, option):
     clip = write_fake_video(tmp_path / "dance.mp4", 5)
@@ -170,6 +193,7 @@ def test_detector_counts_must_be_positive(tmp_path, capsys, predictor, option):
     (["--dropout", "1.5"], "--dropout"),
     (["--ema", "1"], "--ema"),
     (["--precision", "fp16"], "--precision"),
+    (["--cameras", "fisheye"], "--cameras"),
     (["--minutes", "0"], "--minutes"),
     (["--init-from", "{tmp}/missing.pt"], "missing.pt"),
     (["--processes", "0"], "--processes"),
@@ -274,9 +298,9 @@ def test_decoder_crash_becomes_one_line_error(tmp_path, capsys, predictor, monke
 
 def test_unsupported_output_suffix(tmp_path, capsys, predictor):
     clip = write_fake_video(tmp_path / "clip.mp4", 3)
-    bad = tmp_path / "clip.fbx"
+    bad = tmp_path / "clip.usd"
     code, _, err = run(capsys, "video", clip, "-o", tmp_path / "clip.bvh", "-o", bad)
-    assert_one_line_error(code, err, str(bad), ".fbx", ".bvh")
+    assert_one_line_error(code, err, str(bad), ".usd", ".bvh")
     assert listing(tmp_path) == ["clip.mp4"]  # validated before anything was written
 
 
@@ -382,11 +406,11 @@ def test_interrupt_during_export_leaves_no_output(tmp_path, capsys, predictor, m
     real = export.export_motion
     calls = []
 
-    def export_then_interrupt(motion, path, units="cm"):
+    def export_then_interrupt(motion, path, units="cm", **kwargs):
         calls.append(Path(path))
         if len(calls) == 3:
             raise KeyboardInterrupt
-        return real(motion, path, units=units)
+        return real(motion, path, units=units, **kwargs)
 
     monkeypatch.setattr(export, "export_motion", export_then_interrupt)
     clip = write_fake_video(tmp_path / "clip.mp4", 5)

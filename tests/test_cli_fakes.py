@@ -108,6 +108,7 @@ def install_fake_video_stack(monkeypatch, predictor: FakePredictor, on_frame: Ca
 
     class Detector:
         made: list[dict] = []  # the make_detector arguments of every detector made
+        rereadable: list[bool] = []  # per detect(_all) call: could its frames be read twice?
 
         def __init__(self, person):
             self.person = person
@@ -118,6 +119,9 @@ def install_fake_video_stack(monkeypatch, predictor: FakePredictor, on_frame: Ca
             return [one, fake_keypoints(one.num_frames, fps=info.fps, size=(info.width, info.height))]
 
         def detect(self, frames, info, progress):
+            from detectors.stride import can_reread
+
+            Detector.rereadable.append(can_reread(frames))
             n = 0
             for n, _ in enumerate(frames, start=1):
                 if on_frame is not None:
@@ -137,6 +141,7 @@ def install_fake_video_stack(monkeypatch, predictor: FakePredictor, on_frame: Ca
     base_mod = types.ModuleType("detectors.base")
     base_mod.make_detector = make_detector
     base_mod.made = Detector.made
+    base_mod.rereadable = Detector.rereadable
     monkeypatch.setitem(sys.modules, "detectors.video", video_mod)
     monkeypatch.setitem(sys.modules, "detectors.base", base_mod)
     install_fake_predictor(monkeypatch, predictor)

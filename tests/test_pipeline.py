@@ -46,7 +46,7 @@ def test_suffix_check_is_case_insensitive(tmp_path):
 @pytest.mark.parametrize(
     "inputs, outputs, message",
     [
-        (["a.mp4"], ["{t}/a.fbx"], "unsupported output format ('.fbx')"),
+        (["a.mp4"], ["{t}/a.usd"], "unsupported output format ('.usd')"),
         (["a.mp4"], ["{t}/a"], "unsupported output format (no suffix)"),
         (["a.mp4"], ["{t}/a.bvh", "{t}/a.bvh"], "the same output is given twice"),
         (["a.mp4", "b.mp4"], ["{t}/x.bvh"], "2 inputs need an output folder"),
@@ -172,6 +172,43 @@ def test_world_space_stands_on_the_floor():
     assert abs(np.percentile(ankles.min(axis=1), 10) - 0.039 * 1.75) < 0.05
 
 
+class TiltedGravityPredictor(FakePredictor):
+    """A FakePredictor whose gravity estimate (`last_gravity`) is tilted by the next of `tilts_deg`
+    about the camera's X axis on each call: one estimate per person lifted."""
+
+    def __init__(self, tilts_deg):
+        super().__init__()
+        self.tilts = list(tilts_deg)
+        self.last_gravity = None
+
+    def predict(self, kp, focal_px=None, height_m=1.75, progress=None):
+        from model.gravity import GravityEstimate
+
+        tilt = np.deg2rad(self.tilts[len(self.calls)])
+        self.last_gravity = GravityEstimate.from_up(np.array([0.0, np.cos(tilt), np.sin(tilt)]), spread_deg=1.0)
+        return super().predict(kp, focal_px=focal_px, height_m=height_m, progress=progress)
+
+
+def test_people_share_the_pooled_gravity_and_each_gets_contacts_and_foot_ik():
+    """--person all: each person's own gravity estimate goes into world up (pooled, weighted by
+    frames: 30 frames at 0 degrees and 10 at 8 degrees give 2 degrees), and each person goes
+    through the single-person post-processing (motion contacts, foot IK)."""
+    kps = [fake_keypoints(30), fake_keypoints(10)]
+    placed = P.estimate_motions(kps, TiltedGravityPredictor([0.0, 8.0]), P.PipelineOptions(), Reporter())
+    assert len(placed) == 2
+    for motion, report, _, _ in placed:
+        align = report.world_alignment
+        assert align.ground_method == "gravity"
+        up = np.asarray(align.gravity.up)
+        assert np.degrees(np.arctan2(up[2], up[1])) == pytest.approx(2.0, abs=0.05)
+        assert report.contact_report is not None and report.foot_ik_report is not None
+    # one person: exactly what the network's estimate says, not pooled
+    (_, alone, _, _), = P.estimate_motions(kps[1:], TiltedGravityPredictor([8.0]), P.PipelineOptions(), Reporter())
+    up = np.asarray(alone.world_alignment.gravity.up)
+    assert np.degrees(np.arctan2(up[2], up[1])) == pytest.approx(8.0, abs=1e-9)
+    assert alone.world_alignment.gravity.spread_deg == 1.0
+
+
 def test_nan_motion_is_a_pipeline_error():
     class NanPredictor(FakePredictor):
         def predict(self, kp, **kw):
@@ -204,10 +241,10 @@ def test_write_outputs_is_all_or_nothing(tmp_path, monkeypatch):
 
     real = export.export_motion
 
-    def fail_on_glb(motion, path, units="cm"):
+    def fail_on_glb(motion, path, units="cm", **kwargs):
         if Path(path).suffix == ".glb":
             raise OSError("disk full")
-        return real(motion, path, units=units)
+        return real(motion, path, units=units, **kwargs)
 
     monkeypatch.setattr(export, "export_motion", fail_on_glb)
     with pytest.raises(OSError, match="disk full"):
@@ -305,6 +342,31 @@ def test_summary_rows():
     assert rows["foot IK"].startswith("off")
     outputs = [v for k, v in summary_rows(_result()) if k in ("output", "")]
     assert outputs == ["[bold]clip.bvh[/]", "[bold]clip.glb[/]"]
+
+
+def test_summary_says_where_world_up_came_from():
+    """The new lines: which evidence set world up, the estimated camera pitch and roll, how far
+    the contact floor was from gravity, and how many contacts the motion added."""
+    from dataclasses import replace
+
+    from model.gravity import GravityEstimate
+    from model.postprocess.contacts import ContactReport
+    from model.postprocess.world import WorldAlignment
+
+    up = np.array([0.0, np.cos(np.deg2rad(35.0)), np.sin(np.deg2rad(35.0))])
+    align = replace(WorldAlignment.identity(), ground_method="gravity", gravity=GravityEstimate.from_up(up))
+    report = replace(_result().report, world_alignment=align, contact_report=ContactReport(40, 25))
+    rows = dict(summary_rows(_result(report=report)))
+    assert rows["space"] == "world, floor at y = 0 (up from the estimated gravity, level from the lowest ankle (no contacts))"
+    assert rows["camera (estimated)"] == "pitch +35.0° (+ looks down), roll +0.0°"
+    assert rows["foot contacts"].startswith("40 (frame, foot) from the network, 25 added")
+    align = replace(align, contact_frames_used=12, floor_gravity_angle_deg=3.25)
+    rows = dict(summary_rows(_result(report=replace(report, world_alignment=align))))
+    assert rows["space"].endswith("(up from the estimated gravity, level from the foot contacts)")
+    assert rows["camera (estimated)"].endswith("floor plane 3.2° from it")
+    align = replace(WorldAlignment.identity(), ground_method="camera_up")
+    rows = dict(summary_rows(_result(report=replace(report, world_alignment=align))))
+    assert "no gravity estimate" in rows["space"] and "camera (estimated)" not in rows
 
 
 def test_summary_escapes_markup_in_paths():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from model.postprocess import world
 from test_postprocess_world import to_camera, world_walk
@@ -41,5 +42,43 @@ def test_the_floor_is_the_lowest_level_anyone_stands_on():
     on_floor = to_camera(walk.with_(root_positions=walk.root_positions + BESIDE))
     (a, b), _ = world.to_world_shared([on_box, on_floor])
     (alone,), _ = world.to_world_shared([on_floor])
+    np.testing.assert_allclose(b.positions()[:, :, 1].min(), alone.positions()[:, :, 1].min(), atol=0.01)
+    np.testing.assert_allclose(a.positions()[:, :, 1].min() - b.positions()[:, :, 1].min(), 0.5, atol=0.01)
+
+
+def _estimate(tilt_deg: float, spread_deg: float = 0.0):
+    """A gravity estimate `tilt_deg` from camera +Y toward +Z."""
+    from model.gravity import GravityEstimate
+
+    t = np.deg2rad(tilt_deg)
+    return GravityEstimate.from_up(np.array([0.0, np.cos(t), np.sin(t)]), spread_deg=spread_deg)
+
+
+def _tilt_deg(up) -> float:
+    return float(np.degrees(np.arctan2(up[2], up[1])))
+
+
+def test_pool_gravity_weights_people_by_frames_and_spreads_by_disagreement():
+    pooled = world.pool_gravity([_estimate(0.0), _estimate(6.0), None], [200, 100, 500])
+    assert _tilt_deg(pooled.up) == pytest.approx(2.0, abs=0.01)  # (200 * 0 + 100 * 6) / 300, None skipped
+    assert np.linalg.norm(pooled.up) == pytest.approx(1.0)
+    # RMS over frames of the angles to the pooled up: sqrt((200 * 2^2 + 100 * 4^2) / 300)
+    assert pooled.spread_deg == pytest.approx(np.sqrt((200 * 4 + 100 * 16) / 300), abs=0.02)
+    one = _estimate(3.0, spread_deg=1.5)
+    assert world.pool_gravity([None, one], [10, 10]) is one
+    assert world.pool_gravity([None, None], [10, 10]) is None
+
+
+def test_with_gravity_world_up_is_the_estimate_and_the_floor_still_the_lowest():
+    walk = world_walk()
+    on_box = to_camera(walk.with_(root_positions=walk.root_positions + [0.0, 0.5, 0.0]))
+    on_floor = to_camera(walk.with_(root_positions=walk.root_positions + BESIDE))
+    from test_postprocess_world import CAM_ROT, _gravity_from
+
+    gravity = _gravity_from(CAM_ROT)
+    (a, b), align = world.to_world_shared([on_box, on_floor], gravity=gravity)
+    assert align.ground_method == "gravity" and align.gravity is gravity
+    np.testing.assert_allclose(align.ground_normal, gravity.up, atol=1e-12)
+    (alone,), _ = world.to_world_shared([on_floor], gravity=gravity)
     np.testing.assert_allclose(b.positions()[:, :, 1].min(), alone.positions()[:, :, 1].min(), atol=0.01)
     np.testing.assert_allclose(a.positions()[:, :, 1].min() - b.positions()[:, :, 1].min(), 0.5, atol=0.01)

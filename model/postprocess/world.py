@@ -18,10 +18,16 @@ from scipy.spatial.transform import Rotation
 
 from .. import quaternion as Q
 from .. import skeleton as S
-from ..motion import Motion
+from ..gravity import GravityEstimate, angle_deg
+from ..motion import Motion, transform_motion
 from .foot_ik import rotations_between
 
-GroundMethod = Literal["plane", "line", "camera_up", "identity"]
+GroundMethod = Literal["plane", "line", "gravity", "camera_up", "identity"]
+# With a gravity estimate, world up is the estimate and the contacts set only the floor's level.
+# Measured on the validation subjects with the widened cameras (bench/bench_world.py, 19 clips):
+# even with the *true* gravity, letting a floor plane or line fitted to the predicted ankles
+# override it whenever the two agreed within 10 degrees cost 4.7 degrees of world-up error on
+# average, against 0.0 for gravity alone: the ankles' predicted depths tilt such fits.
 
 _HEAD = S.JOINT_INDEX["head"]
 _FEET = list(S.FEET)
@@ -36,7 +42,8 @@ class GroundFit:
     inliers: `(N,)` bool, which input points defined the fit.
     method: "plane" (points spread in 2D: normal from a plane fit), "line" (spread along one
         direction only: the normal is the camera up made perpendicular to that direction) or
-        "camera_up" (too few or clustered points: the camera's up axis).
+        "camera_up" (too few or clustered points: the camera's up axis, or the estimated
+        gravity when the caller passes that as `camera_up`).
     """
 
     normal: np.ndarray
@@ -52,8 +59,13 @@ class WorldAlignment:
     rotation: `(4,)` unit quaternion (w, x, y, z) camera -> world.
     translation: `(3,)` metres.
     ground_normal: `(3,)` fitted floor normal in the camera frame (maps to +Y).
-    ground_method: how the normal was found (see `GroundFit`).
+    ground_method: how the normal was found: "plane" / "line" (fitted to the foot contacts,
+        see `GroundFit`), "gravity" (the clip's estimated gravity, `model.gravity`), "camera_up"
+        (no gravity estimate and too few contacts: the camera's up axis) or "identity".
     contact_frames_used: number of (frame, foot) ankle samples that defined the floor.
+    gravity: the clip's gravity estimate in the camera frame, when there was one.
+    floor_gravity_angle_deg: angle between the contact floor's normal and the gravity estimate
+        (NaN when either is missing).
     """
 
     rotation: np.ndarray
@@ -61,6 +73,8 @@ class WorldAlignment:
     ground_normal: np.ndarray
     ground_method: GroundMethod
     contact_frames_used: int
+    gravity: GravityEstimate | None = None
+    floor_gravity_angle_deg: float = float("nan")
 
     @staticmethod
     def identity() -> "WorldAlignment":
@@ -70,6 +84,21 @@ class WorldAlignment:
             ground_normal=np.array([0.0, 1.0, 0.0]), ground_method="identity",
             contact_frames_used=0,
         )
+
+    def to_dict(self) -> dict:
+        """JSON-ready description (for the NPZ summary and `--json` reports)."""
+        return {
+            "up_from": self.ground_method,
+            "ground_normal_camera": [round(float(x), 6) for x in self.ground_normal],
+            "contact_samples_used": int(self.contact_frames_used),
+            "gravity": None if self.gravity is None else {
+                k: (round(v, 4) if isinstance(v, float) else [round(x, 6) for x in v])
+                for k, v in self.gravity.to_dict().items()},
+            "floor_gravity_angle_deg": (None if not np.isfinite(self.floor_gravity_angle_deg)
+                                        else round(float(self.floor_gravity_angle_deg), 3)),
+            "rotation_wxyz": [round(float(x), 8) for x in self.rotation],
+            "translation_m": [round(float(x), 6) for x in self.translation],
+        }
 
     def matrix(self) -> np.ndarray:
         """`(3, 3)` rotation matrix R."""
@@ -166,38 +195,27 @@ def _forward_yaw(root_rotation: Rotation) -> Rotation:
     return Rotation.from_rotvec([0.0, -heading, 0.0])
 
 
-def transform_motion(motion: Motion, rotation: Rotation, translation: np.ndarray) -> Motion:
-    """Apply the rigid transform `p -> R p + t` to a Motion: the root rotation is
-    pre-multiplied by R and root positions `(T, 3)` are transformed; local joint rotations,
-    bones and contacts are unchanged, so every FK joint position moves rigidly."""
-    rotations = np.array(motion.rotations, dtype=np.float64, copy=True)
-    T = motion.num_frames
-    if T:
-        root = rotation * Q.to_scipy(rotations[:, 0])
-        rotations[:, 0] = Q.from_scipy(root, (T,))
-    roots = np.asarray(motion.root_positions, dtype=np.float64)
-    roots = roots @ rotation.as_matrix().T + translation
-    return motion.with_(rotations=rotations, root_positions=roots)
-
-
 def to_world(
     motion: Motion,
     camera_up: np.ndarray | None = None,
     contact_threshold: float = 0.5,
     min_extent_m: float = 0.3,
+    gravity: GravityEstimate | None = None,
 ) -> tuple[Motion, WorldAlignment]:
     """Camera-frame Motion -> Y-up world Motion and the transform applied.
 
-    (a) The floor normal is fitted to the ankle positions while `contacts > contact_threshold`
-        (see `fit_ground`; falls back to `camera_up (3,)`, default camera +Y); it becomes +Y,
-        which removes camera pitch and roll.
+    (a) World up. With a `gravity` estimate (the usual case, `model.gravity`) it is that
+        estimate; the floor fitted to the ankles in contact (`fit_ground`) only reports its angle
+        to it (`floor_gravity_angle_deg`). Without one: the floor fit, falling back to
+        `camera_up (3,)` (default camera +Y). World up becomes +Y, which removes camera pitch and
+        roll; `WorldAlignment.ground_method` says which evidence was used.
     (b) Y = 0 lies `skeleton.ANKLE_HEIGHT_FRACTION * stature` below the mean contact ankle
         height (the ankle centre sits above the sole). With no contacts at all, the ankle level
         is the 10th percentile over frames of the lower ankle.
     (c) A yaw about Y turns the body's forward direction at frame 0 onto +Z.
     (d) The root at frame 0 goes to X = Z = 0.
     """
-    (out,), align = to_world_shared([motion], camera_up, contact_threshold, min_extent_m)
+    (out,), align = to_world_shared([motion], camera_up, contact_threshold, min_extent_m, gravity)
     return out, align
 
 
@@ -206,23 +224,27 @@ def to_world_shared(
     camera_up: np.ndarray | None = None,
     contact_threshold: float = 0.5,
     min_extent_m: float = 0.3,
+    gravity: GravityEstimate | None = None,
 ) -> tuple[list[Motion], WorldAlignment]:
     """Camera-frame Motions of people filmed together -> one Y-up world frame for all, and the
     transform applied to each (`to_world` for one person).
 
-    The floor's normal is fitted to the first person's contact ankles (as `to_world` does;
-    pooling everyone's fitted one tilted plane through two people whose floors were 0.5 m
-    apart, tests/test_postprocess_world_shared.py); its level is the lowest at which anyone's feet are in contact (the median
-    of their contact ankles along the normal), so someone on a box stands above Y = 0 and the
-    others on it, as far as the network's depths agree; Y = 0
-    lies below that level by the first person's ankle height; the first person starts at
-    X = Z = 0 facing +Z, and the others keep where they were relative to them.
+    World up is `gravity` when given (one estimate for the shared camera: `pool_gravity` of
+    each person's), else the floor fitted to the first person's contact ankles, as `to_world`
+    does (pooling everyone's ankles fitted one tilted plane through two people whose floors
+    were 0.5 m apart, tests/test_postprocess_world_shared.py). The floor's level is the lowest
+    at which anyone's feet are in contact (the median of their contact ankles along world up),
+    so someone on a box stands above Y = 0 and the others on it, as far as the network's
+    depths agree; Y = 0 lies below that level by the first person's ankle height; the first
+    person starts at X = Z = 0 facing +Z, and the others keep where they were relative to them.
     """
     if not motions:
         raise ValueError("no motion to place")
     up = np.array([0.0, 1.0, 0.0]) if camera_up is None else np.asarray(camera_up, dtype=np.float64)
     if up.shape != (3,) or not np.all(np.isfinite(up)) or np.linalg.norm(up) < 1e-9:
         raise ValueError(f"camera_up must be a finite non-zero 3-vector, got {camera_up!r}")
+    if gravity is not None:
+        up = np.asarray(gravity.up, dtype=np.float64)
     up = up / np.linalg.norm(up)
     first = motions[0]
     if first.num_frames == 0:
@@ -236,9 +258,14 @@ def to_world_shared(
     pos = first.positions()  # (T, 17, 3)
     hint = np.mean(pos[:, _HEAD] - ankles[0].mean(axis=1), axis=0)
     fit = fit_ground(contacts[0], up, up_hint=hint, min_extent_m=min_extent_m)
-    normal = fit.normal
+    normal, method = fit.normal, fit.method
     ankle_level = fit.ankle_height
     used = int(fit.inliers.sum())
+    agreement = float(angle_deg(normal, up)) if gravity is not None and method == "plane" else float("nan")
+    if gravity is not None:
+        normal, method = up, "gravity"
+        if used:  # the contacts still say where the floor is, along gravity
+            ankle_level = float(np.median(contacts[0][fit.inliers] @ normal))
     if len(motions) > 1 and used:
         # The floor is the lowest level anyone stands on (someone on a box stands above it).
         ankle_level = min([ankle_level] + [float(np.median(c @ normal)) for c in contacts[1:] if len(c)])
@@ -255,9 +282,33 @@ def to_world_shared(
     out = [transform_motion(m, rot, translation) for m in motions]
     align = WorldAlignment(
         rotation=Q.from_scipy(Rotation.concatenate([rot]), ()), translation=translation,
-        ground_normal=normal, ground_method=fit.method, contact_frames_used=used,
+        ground_normal=normal, ground_method=method, contact_frames_used=used,
+        gravity=gravity, floor_gravity_angle_deg=agreement,
     )
     return out, align
+
+
+def pool_gravity(estimates: Sequence[GravityEstimate | None], frames: Sequence[int]) -> GravityEstimate | None:
+    """One gravity estimate for people filmed by one camera, from each person's (`None`: that
+    person had none): the unit mean of their `up (3,)` vectors weighted by `frames` (each
+    person's frame count). `spread_deg` is the frame-weighted RMS, over people, of each
+    estimate's own spread combined with its angle to the pooled up, so people who disagree
+    make a large spread. With one estimate, that estimate; None when no one had one."""
+    pairs = [(g, float(n)) for g, n in zip(estimates, frames, strict=True) if g is not None and n > 0]
+    if not pairs:
+        return None
+    if len(pairs) == 1:
+        return pairs[0][0]  # one person: their estimate as the network gave it
+    w = np.array([n for _, n in pairs])
+    ups = np.array([np.asarray(g.up, dtype=np.float64) / np.linalg.norm(g.up) for g, _ in pairs])  # (P, 3)
+    pooled = (w[:, None] * ups).sum(axis=0)
+    if np.linalg.norm(pooled) < 1e-9:  # opposite estimates: keep the best-ranked person's
+        pooled = ups[0]
+    pooled = pooled / np.linalg.norm(pooled)
+    off = np.array([float(angle_deg(u, pooled)) for u in ups])  # (P,) degrees
+    own = np.array([g.spread_deg for g, _ in pairs])
+    spread = float(np.sqrt(np.sum(w * (own ** 2 + off ** 2)) / w.sum()))
+    return GravityEstimate.from_up(pooled, spread_deg=spread)
 
 
 def camera_space(motion: Motion) -> tuple[Motion, WorldAlignment]:

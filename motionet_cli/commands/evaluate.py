@@ -9,7 +9,8 @@ from typing import Annotated
 import typer
 
 from ..errors import CliError
-from . import DebugOpt, QuietOpt, RefineOpt, ThreadsOpt, WeightsOpt, check_input_file, check_threads, effective_flags
+from . import (DebugOpt, JointMapOpt, QuietOpt, RefineOpt, StrictOpt, ThreadsOpt, WeightsOpt, check_input_file,
+               check_joint_map, check_threads, effective_flags)
 from .train import SHARED_MOCAP
 
 EPILOG = """\
@@ -21,7 +22,11 @@ EPILOG = """\
   [green]motionet evaluate ../shared/data/mocap/val --weights runs/mine/best.pt --json[/]
       one JSON object with every metric, clean and with simulated detector noise
 
+  [green]motionet evaluate ~/mocap_test --joint-map mine.toml --per-clip[/]
+      a rig that needs a joint map; every clip's P-MPJPE, worst first
+
 Clips are projected with fixed seeded cameras (--seed), so numbers are comparable across runs.
+Files that cannot be read or mapped are skipped and named (--strict refuses instead).
 """
 
 ROWS = (
@@ -29,10 +34,38 @@ ROWS = (
     ("P-MPJPE (mm)", "pmpjpe_mm", "{:.1f}"),
     ("bone length error (mm)", "bone_error_mm", "{:.1f}"),
     ("foot contact accuracy", "contact_accuracy", "{:.3f}"),
+    ("foot contact F1 right / left", ("contact_f1_right", "contact_f1_left"), "{:.3f}"),
     ("foot skating in contact (mm/frame)", "foot_skating_mm", "{:.1f}"),
     ("  mocap's own (mm/frame)", "true_foot_skating_mm", "{:.1f}"),
     ("rotation velocity W1 (deg/frame)", "rotation_velocity_w1_deg", "{:.2f}"),
 )
+WORLD_ROWS = (
+    ("torso lean error (deg)", "torso_lean_error_deg", "{:.1f}"),
+    ("gravity-aligned MPJPE (mm)", "gravity_mpjpe_mm", "{:.1f}"),
+    ("P-MPJPE, same run (mm)", "pmpjpe_mm", "{:.1f}"),
+    ("world up error, mean / median (deg)", ("up_error_deg", "up_error_median_deg"), "{:.1f}"),
+    ("camera pitch / roll error, median (deg)", ("pitch_error_median_deg", "roll_error_median_deg"), "{:.1f}"),
+    ("foot contact F1 right / left", ("contact_f1_right", "contact_f1_left"), "{:.3f}"),
+    ("floor error in contact (mm)", "floor_error_mm", "{:.1f}"),
+)
+
+
+def _table(title: str, rows, clean, noisy):
+    """A rich table of `rows` (label, key or keys, format) for the clean and noisy metrics."""
+    from rich.table import Table
+
+    table = Table(title=title)
+    table.add_column("metric")
+    table.add_column("clean 2D", justify="right")
+    table.add_column("detector noise", justify="right")
+    for label, key, fmt in rows:
+        table.add_row(label, _cell(clean, key, fmt), _cell(noisy, key, fmt))
+    return table
+
+
+def _cell(metrics, key, fmt: str) -> str:
+    keys = key if isinstance(key, tuple) else (key,)
+    return " / ".join(fmt.format(getattr(metrics, k)) for k in keys)
 
 
 def register(app: typer.Typer) -> None:
@@ -45,6 +78,10 @@ def register(app: typer.Typer) -> None:
         seed: Annotated[int, typer.Option(help="Seed of the fixed cameras and noise.")] = 2020,
         fps: Annotated[float | None, typer.Option(help="Frame rate of AMC files when no manifest.csv gives it.", show_default=False)] = None,
         cache: Annotated[Path | None, typer.Option(metavar="DIR", help="Cache of parsed clips.", show_default=False)] = None,
+        world: Annotated[bool, typer.Option("--world/--no-world", help="Also the world-frame metrics (torso lean, gravity-aligned MPJPE, camera pitch/roll, contact F1, floor) through the whole video path on widened cameras; about doubles the time.")] = True,
+        joint_map: JointMapOpt = None,
+        strict: StrictOpt = False,
+        per_clip: Annotated[bool, typer.Option("--per-clip", help="Also list every clip's P-MPJPE (worst first).")] = False,
         threads: ThreadsOpt = None,
         quiet: QuietOpt = False,
         debug: DebugOpt = False,
@@ -52,7 +89,6 @@ def register(app: typer.Typer) -> None:
         """Report MPJPE, P-MPJPE, bone, contact, skating and rotation-velocity errors on held-out mocap."""
         import torch
         from rich.console import Console
-        from rich.table import Table
 
         from model.evaluate import evaluate as run_evaluation
         from model.inference import load_predictor
@@ -61,6 +97,7 @@ def register(app: typer.Typer) -> None:
         quiet, _ = effective_flags(quiet, debug)
         check_threads(threads)
         check_input_file(weights, "--weights")
+        check_joint_map(joint_map)
         if threads:
             torch.set_num_threads(threads)
         dirs = list(data or [])
@@ -70,21 +107,37 @@ def register(app: typer.Typer) -> None:
                 raise CliError("no evaluation data: pass DIR (a folder of .bvh and/or .amc files)")
             dirs = [default]
         predictor = load_predictor(weights, refine=refine)
-        library = build_library(dirs, fps=fps, cache_dir=cache)
+        from model.mocap.rig_mapper import read_joint_map
+
+        library = build_library(dirs, fps=fps, cache_dir=cache, strict=strict,
+                                joint_map=read_joint_map(joint_map) if joint_map is not None else None)
         console = Console(stderr=True)
+        if not quiet:
+            for skip in library.skipped:
+                console.print(f"skipped {skip.path}: {skip.reason}", highlight=False, markup=False)
         from rich.progress import Progress
 
         with Progress(console=console, disable=quiet or as_json or not console.is_terminal, transient=True) as progress:
-            task = progress.add_task("evaluating", total=2 * len(library.clips))
-            report = run_evaluation(library, predictor, seed=seed, progress=lambda d, t: progress.update(task, completed=d))
+            task = progress.add_task("evaluating", total=(4 if world else 2) * len(library.clips))
+            report = run_evaluation(library, predictor, seed=seed, world=world,
+                                    progress=lambda d, t: progress.update(task, completed=d))
         if as_json:
             typer.echo(json.dumps(report.to_dict(), indent=None, sort_keys=True))
             return
         fit = "with the 2D fit" if report.refined else "network only (--no-refine)"
-        table = Table(title=f"{report.clips} clips, {report.frames} frames at 30 fps, {fit} — {report.weights}")
-        table.add_column("metric")
-        table.add_column("clean 2D", justify="right")
-        table.add_column("detector noise", justify="right")
-        for label, key, fmt in ROWS:
-            table.add_row(label, fmt.format(getattr(report.clean, key)), fmt.format(getattr(report.noisy, key)))
-        Console().print(table)
+        title = f"{report.clips} clips, {report.frames} frames at 30 fps, {fit} — {report.weights}"
+        Console().print(_table(title, ROWS, report.clean, report.noisy))
+        if report.world_clean is not None:
+            title = "world frame, as imported: widened cameras (pitch -20..60°, roll ±15°, off-centre), the whole video path"
+            Console().print(_table(title, WORLD_ROWS, report.world_clean, report.world_noisy))
+        if per_clip:
+            from rich.table import Table
+
+            clips = Table(title="P-MPJPE per clip (mm), worst first")
+            for column in ("clip", "frames", "clean 2D", "detector noise"):
+                clips.add_column(column, justify="left" if column == "clip" else "right")
+            for c in sorted(report.per_clip, key=lambda c: -c.pmpjpe_noisy_mm):
+                clips.add_row(c.name, str(c.frames), f"{c.pmpjpe_clean_mm:.1f}", f"{c.pmpjpe_noisy_mm:.1f}")
+            Console().print(clips)
+        if report.skipped:
+            Console().print(f"{len(report.skipped)} file(s) skipped (named above)", highlight=False)

@@ -10,7 +10,7 @@ from typing import Annotated
 import typer
 
 from ..errors import CliError
-from . import DebugOpt, QuietOpt, ThreadsOpt, check_threads, effective_flags
+from . import DebugOpt, JointMapOpt, QuietOpt, StrictOpt, ThreadsOpt, check_joint_map, check_threads, effective_flags
 
 SHARED_MOCAP = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "mocap"
 
@@ -29,6 +29,10 @@ EPILOG = """\
   [green]motionet train --data ~/mocap --out runs/hour --epochs 5000 --minutes 55 --dropout 0[/]
       a schedule that ends on time: the learning rate anneals over 55 minutes of training,
       however fast this machine is (--epochs only caps it)
+
+  [green]motionet train --data ~/mocap --joint-map mine.toml --out runs/mine[/]
+      a rig the automatic mapping gets wrong: name its joints (see [bold]motionet rig[/]);
+      files that cannot be read or mapped are skipped and named (--strict refuses instead)
 
   [green]motionet train --data ~/mocap --out runs/ddp --processes 2[/]
       two training processes of one thread each (DistributedDataParallel over gloo), 16 clips
@@ -132,8 +136,8 @@ class _RichTrainReporter:
         )
 
     def message(self, text: str) -> None:
-        if not self.quiet:
-            self.console.print(text)
+        if not self.quiet:  # file paths in messages: no wrapping inside them, no markup
+            self.console.print(text, soft_wrap=True, highlight=False, markup=False)
 
     def close(self) -> None:
         if self.progress is not None:
@@ -157,6 +161,7 @@ def register(app: typer.Typer) -> None:
         dilations: Annotated[str | None, typer.Option(metavar="LIST", help="Per-stage dilations, e.g. 1,1,3 (overrides --dilation and sets --stages).", show_default=False)] = None,
         dropout: Annotated[float, typer.Option(help="Dropout after every conv block.")] = 0.1,
         ema: Annotated[float, typer.Option(metavar="DECAY", help="Keep a moving average of the weights with this decay per step, e.g. 0.999, and save, validate and export it (0: off).")] = 0.0,
+        cameras: Annotated[str, typer.Option(metavar="default|wide", help="Random training cameras: default (elevation -10..30°, on the optical axis) or wide (pitch -20..60°, roll ±15°, the performer anywhere in the frame: high and tilted cameras).")] = "default",
         precision: Annotated[str, typer.Option(metavar="fp32|bf16", help="Arithmetic of the training forward passes: bf16 autocasts the convolutions (weights, optimiser and losses stay fp32); faster on CPUs with AMX or AVX512-BF16 (1.2x over an hour measured); may be slower without.")] = "fp32",
         init_from: Annotated[Path | None, typer.Option("--init-from", metavar="FILE", help="Start from this checkpoint or weights file (fine-tune; with more --stages, grow it) instead of from scratch.", show_default=False)] = None,
         seed: Annotated[int, typer.Option(help="Random seed (fixed seed = reproducible run).")] = 0,
@@ -168,6 +173,8 @@ def register(app: typer.Typer) -> None:
         max_minutes: Annotated[float | None, typer.Option(help="Stop cleanly after this many minutes, wherever the schedule has got to.", show_default=False)] = None,
         cache: Annotated[Path | None, typer.Option(metavar="DIR", help="Cache of parsed clips (default: OUT/cache).", show_default=False)] = None,
         export: Annotated[Path | None, typer.Option("--export", metavar="FILE", help="At the end, write fp16 inference weights from the best checkpoint.", show_default=False)] = None,
+        joint_map: JointMapOpt = None,
+        strict: StrictOpt = False,
         processes: Annotated[int, typer.Option(help="Training processes of one thread each, --batch-size clips each per step (DistributedDataParallel).", rich_help_panel="Run")] = 1,
         threads: ThreadsOpt = None,
         quiet: QuietOpt = False,
@@ -193,11 +200,14 @@ def register(app: typer.Typer) -> None:
                 raise CliError(f"{name} must be more than 0, got {value:g}")
         if precision not in ("fp32", "bf16"):
             raise CliError(f"--precision must be fp32 or bf16, got {precision!r}")
+        if cameras not in ("default", "wide"):
+            raise CliError(f"--cameras must be default or wide, got {cameras!r}")
         stage_dilations = _parse_dilations(dilations) if dilations is not None else None
         if stage_dilations is not None:
             stages = len(stage_dilations)
         if init_from is not None and not init_from.is_file():
             raise CliError("no such file", init_from)
+        check_joint_map(joint_map)
         if processes > 1 and "WORLD_SIZE" not in os.environ:  # not yet under a launcher: become one
             return run_relaunched(relaunch_command(ctx, quiet, debug), processes)
         # torch only now: a launcher that just waits for its workers need not load it.
@@ -211,9 +221,10 @@ def register(app: typer.Typer) -> None:
             data=tuple(str(p) for p in data_dirs), val=tuple(str(p) for p in val_dirs), out=str(out),
             epochs=epochs, steps_per_epoch=steps_per_epoch, batch_size=batch_size, lr=lr,
             channels=channels, stages=stages, dilation_growth=dilation, dilations=stage_dilations, dropout=dropout, ema=ema,
-            precision=precision, init_from=str(init_from) if init_from is not None else None, seed=seed, checkpoint_every=checkpoint_every,
+            precision=precision, cameras=cameras, init_from=str(init_from) if init_from is not None else None, seed=seed, checkpoint_every=checkpoint_every,
             val_every=val_every, fps=fps, max_minutes=max_minutes, minutes=minutes,
             cache_dir=str(cache if cache is not None else out / "cache"),
+            joint_map=str(joint_map) if joint_map is not None else None, strict=strict,
         )
         # In a distributed run only rank 0 reports, saves and exports (the others train the same
         # model in lock step).
@@ -240,3 +251,5 @@ def register(app: typer.Typer) -> None:
             best = f"{result.best_val_mpjpe_mm:.1f} mm" if result.best_val_mpjpe_mm is not None else "n/a"
             typer.echo(f"trained {result.steps} steps in {result.seconds / 60:.1f} min; best validation MPJPE {best}; "
                        f"checkpoints in {out}" + (f"; weights {export}" if export else ""), err=True)
+            for skip in result.skipped:
+                typer.echo(f"  skipped {skip.path}: {skip.reason}", err=True)

@@ -8,19 +8,27 @@ from typing import Annotated
 
 import typer
 
+from model.motion_edit import ExportEdits
+
 from ..errors import CliError
 from ..progress import Reporter
 from . import (
     PERSON_HELP,
     CameraSpaceOpt,
+    EDIT_PANEL,
+    OUTPUT_FPS_HELP,
     DebugOpt,
+    EndOpt,
     FocalOpt,
     FootIKOpt,
     HeightOpt,
+    InPlaceOpt,
     OutputOpt,
     QuietOpt,
     RefineOpt,
+    StartOpt,
     ThreadsOpt,
+    TposeFrameOpt,
     Units,
     UnitsOpt,
     WeightsOpt,
@@ -81,6 +89,9 @@ EPILOG = """\
   [green]motionet video dance.mp4 -o dance.bvh --preview check.mp4 --plots plots/[/]
       also a side-by-side video and plots to judge the result
 
+  [green]motionet video walk.mp4 -o walk_cycle.bvh --in-place --start 1.5 --end 4 --fps 60 --tpose-frame[/]
+      a game-ready cycle: walk on the spot, 1.5-4 s only, resampled to 60 fps, T-pose first
+
   [green]motionet video long_take.mp4 -o take.bvh --detect-fps 15[/]
       detect on every 2nd frame of a 30 fps video (about twice as fast), interpolate the rest
 """
@@ -115,13 +126,17 @@ def video(
         float | None,
         typer.Option("--detect-fps", metavar="FPS", help="Run the detector at most FPS times a second and interpolate the frames between (faster; default: every frame).", show_default=False, rich_help_panel=DETECT_PANEL),
     ] = None,
+    choose_first: Annotated[
+        bool,
+        typer.Option("--choose-first", help="BlazePose reads the clip twice: it chooses whom to follow on every 6th frame, then follows only that person (what --person all always does). With people around it took 0.68x the default's time, with one person in view 1.39x (bench/RESULTS.md section 9); keypoints may differ slightly.", rich_help_panel=DETECT_PANEL),
+    ] = False,
     max_people: Annotated[
         int | None,
-        typer.Option("--max-people", metavar="N", help="People BlazePose tracks at once in each image tile while it looks for everyone on every 6th frame (default: 1, or N for --person N, 2 for --person all). More finds people who share a tile with someone else.", show_default=False, rich_help_panel=DETECT_PANEL),
+        typer.Option("--max-people", metavar="N", help="People BlazePose tracks at once in each image tile (with --choose-first or --person all: while it looks for everyone on every 6th frame; default: 1, or N for --person N, 2 for --person all). More finds people who share a tile with someone else, at more detection time.", show_default=False, rich_help_panel=DETECT_PANEL),
     ] = None,
     parallel_frames: Annotated[
         int | None,
-        typer.Option("--parallel-frames", metavar="N", help="BlazePose works on N consecutive frames at once, each followed person's trackers taking turns (default: 2, faster on two cores; 1: one tracker per person, slightly steadier keypoints).", show_default=False, rich_help_panel=DETECT_PANEL),
+        typer.Option("--parallel-frames", metavar="N", help="BlazePose works on N consecutive frames at once, each image tile's (with --choose-first or --person all: each followed person's) trackers taking turns (default: 2, faster on two cores; 1: one tracker each, slightly steadier keypoints).", show_default=False, rich_help_panel=DETECT_PANEL),
     ] = None,
     save_keypoints: Annotated[
         Path | None,
@@ -135,6 +150,15 @@ def video(
     refine: RefineOpt = True,
     foot_ik: FootIKOpt = True,
     camera_space: CameraSpaceOpt = False,
+    in_place: InPlaceOpt = False,
+    start: StartOpt = None,
+    end: EndOpt = None,
+    fps: Annotated[
+        float | None,
+        typer.Option("--fps", "--output-fps", metavar="N", help=OUTPUT_FPS_HELP, show_default=False,
+                     rich_help_panel=EDIT_PANEL),
+    ] = None,
+    tpose_frame: TposeFrameOpt = False,
     weights: WeightsOpt = None,
     threads: ThreadsOpt = None,
     quiet: QuietOpt = False,
@@ -148,13 +172,16 @@ def video(
 
     quiet, debug = effective_flags(quiet, debug)
     # Cheap checks first: option values, then inputs, then every output path.
-    options = pipeline_options(height, focal, units, foot_ik, camera_space)
+    edits = ExportEdits(start_s=start, end_s=end, fps=fps, in_place=in_place, tpose_frame=tpose_frame)
+    options = pipeline_options(height, focal, units, foot_ik, camera_space, edits)
     every_person = person is not None and person.strip().lower() == "all"
     rank = None if every_person else parse_person(person)
     if every_person and detector is not DetectorName.blazepose:
         raise CliError("--person all works with the blazepose detector only")
     if every_person and (preview is not None or plots is not None):
         raise CliError("--preview and --plots show one person; with --person all pass --person N to see person N")
+    if choose_first and detector is not DetectorName.blazepose:
+        raise CliError("--choose-first works with the blazepose detector only")
     check_threads(threads)
     if detect_fps is not None and not detect_fps > 0:
         raise CliError(f"--detect-fps must be positive, got {detect_fps}")
@@ -165,6 +192,8 @@ def video(
     check_input_file(detector_model, "--detector-model")
     check_input_file(weights, "--weights")
     infos = [P.check_video(p) for p in inputs]
+    for info in infos:  # the container's length, before minutes of detection (again on the frames read)
+        P.check_clip_edits(edits, int(getattr(info, "frame_count", 0) or 0), float(info.fps), info.path)
     jobs = P.plan_jobs(inputs, output, keypoints_dir=save_keypoints, preview=preview, plots_dir=plots)
     P.set_threads(threads)
 
@@ -176,7 +205,7 @@ def video(
         info, made = prepared[job.input]
         if every_person:
             return P.run_video_people(job, info, made, predictor, options, reporter, det.detect_fps)
-        return P.run_video(job, info, made, rank, predictor, options, reporter, det.detect_fps)
+        return P.run_video(job, info, made, rank, predictor, options, reporter, det.detect_fps, choose_first)
 
     run_jobs(jobs, run_one, weights, quiet, refine)
 
