@@ -156,6 +156,29 @@ def test_max_people_reaches_the_detector(tmp_path, capsys, monkeypatch):
         assert [(m["max_people"], m["parallel_frames"]) for m in made] == [expected], extra
 
 
+def test_video_reads_the_clip_once_unless_choose_first_or_person_all(tmp_path, capsys, monkeypatch):
+    """The default keeps the one-reading path (every tile tracks everyone; faster with one
+    person in view); --choose-first and --person all hand the detector frames it can read
+    twice (choose, then follow)."""
+    install_fake_video_stack(monkeypatch, FakePredictor())
+    seen = sys.modules["detectors.base"].rereadable
+    clip = write_fake_video(tmp_path / "dance.mp4", 5)
+    for extra, expected in (([], [False]), (["--choose-first"], [True]), (["--detect-fps", "15"], [False]),
+                            (["--choose-first", "--detect-fps", "15"], [True]), (["--person", "all"], [True])):
+        seen.clear()
+        out = [f"{tmp_path / 'all'}/"] if "all" in extra else [tmp_path / "a.bvh"]
+        code, _, err = run(capsys, "--quiet", clip, "-o", *out, *extra)
+        assert code == 0, err
+        assert seen == expected, extra
+
+
+def test_choose_first_is_blazepose_only(tmp_path, capsys, predictor):
+    clip = write_fake_video(tmp_path / "clip.mp4", 3)
+    code, _, err = run(capsys, "video", clip, "-o", tmp_path / "a.bvh", "--choose-first", "--detector", "onnx")
+    assert_one_line_error(code, err, "--choose-first", "blazepose")
+    assert not (tmp_path / "a.bvh").exists()
+
+
 @pytest.mark.parametrize("option", ["--max-people", "--parallel-frames"])
 def test_detector_counts_must_be_positive(tmp_path, capsys, predictor, option):
     clip = write_fake_video(tmp_path / "dance.mp4", 5)
@@ -604,3 +627,31 @@ def test_refine_is_on_by_default_and_no_refine_keeps_the_network_output(tmp_path
             rotations[flag] = z["rotations"]
     angle = 2 * np.arccos(np.clip(np.abs(np.sum(rotations["--refine"] * rotations["--no-refine"], axis=-1)), 0, 1))
     assert np.degrees(angle).max() > 1.0
+
+
+def test_person_all_writes_one_output_per_person_and_summarises_each(tmp_path, capsys, predictor):
+    clip = write_fake_video(tmp_path / "clip.mp4", 5)
+    code, out, err = run(capsys, "video", clip, "-o", f"{tmp_path / 'out'}/", "-o", tmp_path / "scene.npz",
+                         "--person", "all", "--save-keypoints", tmp_path / "kp")
+    assert code == 0, err
+    for k in (1, 2):
+        assert (tmp_path / "out" / f"clip_person{k}.bvh").is_file()
+        assert (tmp_path / f"scene_person{k}.npz").is_file()
+        assert len(list((tmp_path / "kp" / f"person{k}").glob(f"clip_person{k}_*_keypoints.json"))) == 5
+    assert not (tmp_path / "out" / "clip.bvh").exists()
+    assert len(predictor.calls) == 2  # the network ran once per person
+    assert out.count("clip_person1.bvh") == 1 and out.count("clip_person2.bvh") == 1  # a summary each
+    assert not list(tmp_path.rglob("*.partial"))
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--person", "two"], ["--person", "'all'"]),
+    (["--person", "0"], ["--person", "from 1"]),
+    (["--person", "all", "--preview", "p.mp4"], ["--preview", "--person all"]),
+    (["--person", "all", "--detector", "onnx"], ["--person all", "blazepose"]),
+])
+def test_person_all_and_bad_person_values_are_one_line_errors(tmp_path, capsys, predictor, args, words):
+    clip = write_fake_video(tmp_path / "clip.mp4", 3)
+    code, _, err = run(capsys, "video", clip, "-o", tmp_path / "a.bvh", *args)
+    assert_one_line_error(code, err, *words)
+    assert not (tmp_path / "a.bvh").exists()

@@ -172,6 +172,43 @@ def test_world_space_stands_on_the_floor():
     assert abs(np.percentile(ankles.min(axis=1), 10) - 0.039 * 1.75) < 0.05
 
 
+class TiltedGravityPredictor(FakePredictor):
+    """A FakePredictor whose gravity estimate (`last_gravity`) is tilted by the next of `tilts_deg`
+    about the camera's X axis on each call: one estimate per person lifted."""
+
+    def __init__(self, tilts_deg):
+        super().__init__()
+        self.tilts = list(tilts_deg)
+        self.last_gravity = None
+
+    def predict(self, kp, focal_px=None, height_m=1.75, progress=None):
+        from model.gravity import GravityEstimate
+
+        tilt = np.deg2rad(self.tilts[len(self.calls)])
+        self.last_gravity = GravityEstimate.from_up(np.array([0.0, np.cos(tilt), np.sin(tilt)]), spread_deg=1.0)
+        return super().predict(kp, focal_px=focal_px, height_m=height_m, progress=progress)
+
+
+def test_people_share_the_pooled_gravity_and_each_gets_contacts_and_foot_ik():
+    """--person all: each person's own gravity estimate goes into world up (pooled, weighted by
+    frames: 30 frames at 0 degrees and 10 at 8 degrees give 2 degrees), and each person goes
+    through the single-person post-processing (motion contacts, foot IK)."""
+    kps = [fake_keypoints(30), fake_keypoints(10)]
+    placed = P.estimate_motions(kps, TiltedGravityPredictor([0.0, 8.0]), P.PipelineOptions(), Reporter())
+    assert len(placed) == 2
+    for motion, report, _, _ in placed:
+        align = report.world_alignment
+        assert align.ground_method == "gravity"
+        up = np.asarray(align.gravity.up)
+        assert np.degrees(np.arctan2(up[2], up[1])) == pytest.approx(2.0, abs=0.05)
+        assert report.contact_report is not None and report.foot_ik_report is not None
+    # one person: exactly what the network's estimate says, not pooled
+    (_, alone, _, _), = P.estimate_motions(kps[1:], TiltedGravityPredictor([8.0]), P.PipelineOptions(), Reporter())
+    up = np.asarray(alone.world_alignment.gravity.up)
+    assert np.degrees(np.arctan2(up[2], up[1])) == pytest.approx(8.0, abs=1e-9)
+    assert alone.world_alignment.gravity.spread_deg == 1.0
+
+
 def test_nan_motion_is_a_pipeline_error():
     class NanPredictor(FakePredictor):
         def predict(self, kp, **kw):

@@ -9,6 +9,7 @@ root (rotation pre-multiplied, position transformed); local joint rotations are 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -214,21 +215,49 @@ def to_world(
     (c) A yaw about Y turns the body's forward direction at frame 0 onto +Z.
     (d) The root at frame 0 goes to X = Z = 0.
     """
+    (out,), align = to_world_shared([motion], camera_up, contact_threshold, min_extent_m, gravity)
+    return out, align
+
+
+def to_world_shared(
+    motions: Sequence[Motion],
+    camera_up: np.ndarray | None = None,
+    contact_threshold: float = 0.5,
+    min_extent_m: float = 0.3,
+    gravity: GravityEstimate | None = None,
+) -> tuple[list[Motion], WorldAlignment]:
+    """Camera-frame Motions of people filmed together -> one Y-up world frame for all, and the
+    transform applied to each (`to_world` for one person).
+
+    World up is `gravity` when given (one estimate for the shared camera: `pool_gravity` of
+    each person's), else the floor fitted to the first person's contact ankles, as `to_world`
+    does (pooling everyone's ankles fitted one tilted plane through two people whose floors
+    were 0.5 m apart, tests/test_postprocess_world_shared.py). The floor's level is the lowest
+    at which anyone's feet are in contact (the median of their contact ankles along world up),
+    so someone on a box stands above Y = 0 and the others on it, as far as the network's
+    depths agree; Y = 0 lies below that level by the first person's ankle height; the first
+    person starts at X = Z = 0 facing +Z, and the others keep where they were relative to them.
+    """
+    if not motions:
+        raise ValueError("no motion to place")
     up = np.array([0.0, 1.0, 0.0]) if camera_up is None else np.asarray(camera_up, dtype=np.float64)
     if up.shape != (3,) or not np.all(np.isfinite(up)) or np.linalg.norm(up) < 1e-9:
         raise ValueError(f"camera_up must be a finite non-zero 3-vector, got {camera_up!r}")
     if gravity is not None:
         up = np.asarray(gravity.up, dtype=np.float64)
     up = up / np.linalg.norm(up)
-    T = motion.num_frames
-    if T == 0:
-        return motion, WorldAlignment.identity()
+    first = motions[0]
+    if first.num_frames == 0:
+        return list(motions), WorldAlignment.identity()
 
-    pos = motion.positions()  # (T, 17, 3)
-    ankles = pos[:, _FEET]  # (T, 2, 3)
-    contact = np.asarray(motion.contacts) > contact_threshold  # (T, 2)
-    hint = np.mean(pos[:, _HEAD] - ankles.mean(axis=1), axis=0)
-    fit = fit_ground(ankles[contact], up, up_hint=hint, min_extent_m=min_extent_m)
+    ankles, contacts = [], []
+    for m in motions:
+        a = m.positions()[:, _FEET]  # (T, 2, 3)
+        ankles.append(a)
+        contacts.append(a[np.asarray(m.contacts) > contact_threshold])
+    pos = first.positions()  # (T, 17, 3)
+    hint = np.mean(pos[:, _HEAD] - ankles[0].mean(axis=1), axis=0)
+    fit = fit_ground(contacts[0], up, up_hint=hint, min_extent_m=min_extent_m)
     normal, method = fit.normal, fit.method
     ankle_level = fit.ankle_height
     used = int(fit.inliers.sum())
@@ -236,24 +265,50 @@ def to_world(
     if gravity is not None:
         normal, method = up, "gravity"
         if used:  # the contacts still say where the floor is, along gravity
-            ankle_level = float(np.median(ankles[contact][fit.inliers] @ normal))
+            ankle_level = float(np.median(contacts[0][fit.inliers] @ normal))
+    if len(motions) > 1 and used:
+        # The floor is the lowest level anyone stands on (someone on a box stands above it).
+        ankle_level = min([ankle_level] + [float(np.median(c @ normal)) for c in contacts[1:] if len(c)])
     if used == 0:
-        ankle_level = float(np.percentile((ankles @ normal).min(axis=1), 10.0))
-    floor = ankle_level - standing_ankle_height(motion.bones)
+        ankle_level = float(np.percentile((ankles[0] @ normal).min(axis=1), 10.0))
+    floor = ankle_level - standing_ankle_height(first.bones)
 
     level = rotations_between(normal[None], np.array([[0.0, 1.0, 0.0]]))[0]
-    yaw = _forward_yaw(level * Q.to_scipy(motion.rotations[0, 0]))
+    yaw = _forward_yaw(level * Q.to_scipy(first.rotations[0, 0]))
     rot = yaw * level
-    root0 = rot.apply(np.asarray(motion.root_positions[0], dtype=np.float64))
+    root0 = rot.apply(np.asarray(first.root_positions[0], dtype=np.float64))
     # R maps the normal to +Y, so (R p)_y = p . normal and the floor goes to Y = 0.
     translation = np.array([-root0[0], -floor, -root0[2]])
-    out = transform_motion(motion, rot, translation)
+    out = [transform_motion(m, rot, translation) for m in motions]
     align = WorldAlignment(
         rotation=Q.from_scipy(Rotation.concatenate([rot]), ()), translation=translation,
         ground_normal=normal, ground_method=method, contact_frames_used=used,
         gravity=gravity, floor_gravity_angle_deg=agreement,
     )
     return out, align
+
+
+def pool_gravity(estimates: Sequence[GravityEstimate | None], frames: Sequence[int]) -> GravityEstimate | None:
+    """One gravity estimate for people filmed by one camera, from each person's (`None`: that
+    person had none): the unit mean of their `up (3,)` vectors weighted by `frames` (each
+    person's frame count). `spread_deg` is the frame-weighted RMS, over people, of each
+    estimate's own spread combined with its angle to the pooled up, so people who disagree
+    make a large spread. With one estimate, that estimate; None when no one had one."""
+    pairs = [(g, float(n)) for g, n in zip(estimates, frames, strict=True) if g is not None and n > 0]
+    if not pairs:
+        return None
+    if len(pairs) == 1:
+        return pairs[0][0]  # one person: their estimate as the network gave it
+    w = np.array([n for _, n in pairs])
+    ups = np.array([np.asarray(g.up, dtype=np.float64) / np.linalg.norm(g.up) for g, _ in pairs])  # (P, 3)
+    pooled = (w[:, None] * ups).sum(axis=0)
+    if np.linalg.norm(pooled) < 1e-9:  # opposite estimates: keep the best-ranked person's
+        pooled = ups[0]
+    pooled = pooled / np.linalg.norm(pooled)
+    off = np.array([float(angle_deg(u, pooled)) for u in ups])  # (P,) degrees
+    own = np.array([g.spread_deg for g, _ in pairs])
+    spread = float(np.sqrt(np.sum(w * (own ** 2 + off ** 2)) / w.sum()))
+    return GravityEstimate.from_up(pooled, spread_deg=spread)
 
 
 def camera_space(motion: Motion) -> tuple[Motion, WorldAlignment]:
