@@ -302,7 +302,7 @@ class Trainer:
             # (they would draw the same samples as rank 0 and waste their compute), so they
             # reseed from (seed, rank, step): exact resume for rank 0, deterministic for the rest.
             derived = (self.cfg.seed * 1000 + self.rank) * 1_000_003 + self.step
-            self.sampler = Sampler(self.library, self.sampler_config(self.config), seed=derived)
+            self.sampler = Sampler(self.library, self.sampler_config(self.cfg), seed=derived)
             torch.manual_seed(derived)
             random.seed(derived)
 
