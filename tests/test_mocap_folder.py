@@ -192,11 +192,17 @@ def test_evaluate_json_names_skipped_files_and_scores_each_clip(tmp_path, capsys
     assert sorted(c["name"] for c in report["per_clip"]) == sorted(MIXED)
     assert {Path(p).name for p, _ in report["skipped"]} == {"has_nan.bvh", "truncated.bvh", "robot.bvh", "empty.bvh"}
     assert all(np.isfinite(c["pmpjpe_clean_mm"]) for c in report["per_clip"])
+    # Every clip here is 60 frames: all of them short (issue 20 asks for short clips apart).
+    short = report["subsets_noisy"]["short_clips"]
+    assert (short["clips"], short["frames"]) == (len(MIXED), report["frames"])
+    assert short["pmpjpe_mm"] == pytest.approx(report["noisy"]["pmpjpe_mm"])
+    assert report["subsets_noisy"]["long_clips"]["pmpjpe_mm"] is None
     code, out, err = run(capsys, "evaluate", folder, "--per-clip", "--threads", "1", "--no-refine", "--strict")
     assert code == 2 and err.count("\n") == 1 and "empty.bvh" in err  # --strict: the first bad file
     for name in ("has_nan.bvh", "truncated.bvh", "robot.bvh", "empty.bvh"):
         (folder / name).unlink()
     code, out, err = run(capsys, "evaluate", folder, "--per-clip", "--threads", "1", "--no-refine")
     assert code == 0, err
+    assert "short clips (<= 180 frames)" in out[out.index("by clip length and pose"):]
     table = out[out.index("P-MPJPE per clip"):]
     assert all(name in table for name in MIXED)

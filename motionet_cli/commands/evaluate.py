@@ -68,6 +68,34 @@ def _cell(metrics, key, fmt: str) -> str:
     return " / ".join(fmt.format(getattr(metrics, k)) for k in keys)
 
 
+SUBSET_LABELS = (
+    ("short_clips", "short clips (<= {short} frames)"),
+    ("long_clips", "longer clips"),
+    ("non_upright", "non-upright (lying, bent over, squatting)"),
+    ("upright", "upright frames"),
+)
+
+
+def _subset_table(report):
+    """Short clips and non-upright poses apart (issue 20): MPJPE and P-MPJPE, clean / noisy."""
+    from rich.table import Table
+
+    from model.evaluate import SHORT_CLIP_FRAMES
+
+    table = Table(title="by clip length and pose (mm, clean 2D / detector noise)")
+    table.add_column("subset")
+    for column in ("clips", "frames", "MPJPE", "P-MPJPE"):
+        table.add_column(column, justify="right")
+    for key, label in SUBSET_LABELS:
+        clean, noisy = report.subsets_clean.get(key), report.subsets_noisy.get(key)
+        if clean is None:
+            continue
+        pair = lambda a, b: "-" if a is None else f"{a:.1f} / {b:.1f}"  # noqa: E731
+        table.add_row(label.format(short=SHORT_CLIP_FRAMES), str(clean.clips), str(clean.frames),
+                      pair(clean.mpjpe_mm, noisy.mpjpe_mm), pair(clean.pmpjpe_mm, noisy.pmpjpe_mm))
+    return table
+
+
 def register(app: typer.Typer) -> None:
     @app.command(epilog=EPILOG, rich_help_panel="Training")
     def evaluate(
@@ -127,6 +155,7 @@ def register(app: typer.Typer) -> None:
         fit = "with the 2D fit" if report.refined else "network only (--no-refine)"
         title = f"{report.clips} clips, {report.frames} frames at 30 fps, {fit} — {report.weights}"
         Console().print(_table(title, ROWS, report.clean, report.noisy))
+        Console().print(_subset_table(report))
         if report.world_clean is not None:
             title = "world frame, as imported: widened cameras (pitch -20..60°, roll ±15°, off-centre), the whole video path"
             Console().print(_table(title, WORLD_ROWS, report.world_clean, report.world_noisy))
