@@ -218,13 +218,14 @@ class Predictor:
                 torch.sigmoid(torch.cat(logits, dim=1)).numpy().astype(np.float64))
 
     def predict(self, kp: Keypoints2D, focal_px: float | None = None, height_m: float = DEFAULT_HEIGHT_M,
-                progress: Callable[[int, int], None] | None = None) -> Motion:
+                progress: Callable[[int, int], None] | None = None, estimate_up: bool = True) -> Motion:
         """Camera-frame Motion (X right, Y up, Z toward the viewer; metres, stature `height_m`)
         at the keypoints' frame rate, one frame per input frame.
 
         With `rectify` the network runs in a virtual camera turned to look straight at the
         performer (`camera.rectify_to_subject`) and the result is turned back into the real
-        camera; `last_gravity` is the clip's world up when a gravity network is loaded."""
+        camera; `last_gravity` is the clip's world up when a gravity network is loaded and
+        `estimate_up` is on (off for output that stays in camera space, which has no use for it)."""
         if kp.num_frames == 0:
             raise InputError("no frames to process", kp.source or None)
         pts = np.asarray(kp.points, dtype=np.float64)
@@ -259,7 +260,8 @@ class Predictor:
         present_m = resample_positions((conf > 0).astype(np.float64), kp.fps, MODEL_FPS) > 0.999
         conf_m = conf_m * present_m
         uv_m = uv_m * present_m[..., None]
-        self.last_gravity = None if self.gravity is None else estimate_gravity(self.gravity, uv_m, conf_m)
+        self.last_gravity = (estimate_gravity(self.gravity, uv_m, conf_m)
+                             if self.gravity is not None and estimate_up else None)
         uv_m, turn = C.rectify_to_subject(uv_m, conf_m) if self.rectify else (uv_m, np.eye(3))
         bones_u, quats, depth, contacts = self.predict_normalised(uv_m, conf_m, progress)
 

@@ -30,6 +30,9 @@ from model import skeleton as S
 
 @dataclass(frozen=True)
 class Mid:
+    """A helper joint on the bone between canonical joints `a` and `b`, the fraction `f` of the
+    way from `a` (a twist or spine helper): it moves with `a`'s segment."""
+
     a: str
     b: str
     f: float = 0.5
@@ -37,6 +40,9 @@ class Mid:
 
 @dataclass(frozen=True)
 class Off:
+    """A point rigid on the canonical joint `base`, offset by `(dx, dy, dz)` metres in the rest
+    pose (decoy leaves, face bones, twist leaves)."""
+
     base: str
     dx: float
     dy: float

@@ -116,7 +116,7 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
     """One clip's raw world-frame errors (see the module docstring). oracle_gravity: align with
     the true world up instead of the estimate (an upper bound that isolates the pose's share)."""
     from .postprocess import world as W
-    from .postprocess.foot_ik import foot_ik as solve_feet
+    from .postprocess.feet import plant_feet
 
     true_world, _ = _true_world(batch)
     mm = float(batch.metres_per_unit[0])
@@ -129,12 +129,7 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
 
         gravity = GravityEstimate.from_up(batch.up[0].numpy().astype(np.float64))
     motion, align = W.to_world(motion, gravity=gravity)
-    if motion_contacts:
-        from .postprocess.contacts import add_motion_contacts
-
-        motion, _ = add_motion_contacts(motion, W.standing_ankle_height(motion.bones))
-    if foot_ik:
-        motion, _ = solve_feet(motion, ground_y=W.standing_ankle_height(motion.bones))
+    motion = plant_feet(motion, motion_contacts=motion_contacts, pin=foot_ik).motion
     pred = motion.positions()
     true_up = batch.up[0].numpy().astype(np.float64)
 

@@ -57,6 +57,7 @@ class Predictor(Protocol):
         focal_px: float | None = None,
         height_m: float = ...,
         progress: Callable[[int, int], None] | None = None,
+        estimate_up: bool = True,
     ) -> Motion: ...
 
 VIDEO_SUFFIXES: tuple[str, ...] = (".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v")
@@ -474,7 +475,7 @@ def estimate_motions(
     for kp in kps:
         focal_px, focal_default = resolve_focal(options.focal_px, kp.image_size)
         t0 = time.perf_counter()
-        motion, rescaled = _lift(kp, predictor, height_m, focal_px, reporter)
+        motion, rescaled = _lift(kp, predictor, height_m, focal_px, reporter, estimate_up=not options.camera_space)
         gravity = getattr(predictor, "last_gravity", None)  # this person's, read before the next lift
         lifted.append((motion, rescaled, focal_px, focal_default, _reprojection(predictor), gravity,
                        time.perf_counter() - t0))
@@ -492,19 +493,10 @@ def estimate_motions(
     out = []
     for motion, (_, rescaled, focal_px, focal_default, reprojection, _, net_s) in zip(placed, lifted, strict=True):
         t2 = time.perf_counter()
-        contact_report = None
-        if options.camera_space:
-            ground_y = None  # no floor in camera space: each pin keeps its own mean height
-        else:
-            from model.postprocess.contacts import add_motion_contacts
+        from model.postprocess.feet import plant_feet
 
-            ground_y = world.standing_ankle_height(motion.bones)
-            motion, contact_report = add_motion_contacts(motion, ground_y)
-        ik_report = None
-        if options.foot_ik:
-            from model.postprocess.foot_ik import foot_ik
-
-            motion, ik_report = foot_ik(motion, ground_y=ground_y)
+        feet = plant_feet(motion, on_floor=not options.camera_space, pin=options.foot_ik)
+        motion, contact_report, ik_report = feet.motion, feet.contact_report, feet.ik_report
         try:
             motion.check_finite()
         except ValueError as exc:
@@ -527,9 +519,10 @@ def estimate_motions(
 
 
 def _lift(kp: Keypoints2D, predictor: Predictor, height_m: float, focal_px: float,
-          reporter: Reporter) -> tuple[Motion, bool]:
+          reporter: Reporter, estimate_up: bool = True) -> tuple[Motion, bool]:
     """The network's camera-frame motion of one person, at `height_m` (and whether it had to
-    be rescaled to it)."""
+    be rescaled to it). estimate_up: also estimate the world up (`predictor.last_gravity`),
+    which only the world frame uses."""
     T = kp.num_frames
     with reporter.stage("network", total=T) as update:
 
@@ -537,7 +530,8 @@ def _lift(kp: Keypoints2D, predictor: Predictor, height_m: float, focal_px: floa
             # The predictor counts windows, not frames: show it as a share of the clip's frames.
             update(round(T * done / total) if total > 0 else 0, T)
 
-        motion = predictor.predict(kp, focal_px=focal_px, height_m=height_m, progress=network_progress)
+        motion = predictor.predict(kp, focal_px=focal_px, height_m=height_m, progress=network_progress,
+                                   estimate_up=estimate_up)
         update(T, T)
     try:  # before post-processing too: NaN would surface there as an opaque LinAlgError
         motion.check_finite()

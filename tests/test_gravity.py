@@ -132,3 +132,27 @@ def test_hold_probability_gives_still_windows():
     assert torch.allclose(held.uv, held.uv[:, :1].expand_as(held.uv), atol=1e-6)
     moving = Sampler(lib, SamplerConfig(), seed=0).sample(4, frames=30, clean=True)
     assert not torch.allclose(moving.uv, moving.uv[:, :1].expand_as(moving.uv), atol=1e-3)
+
+
+def test_camera_space_output_skips_the_gravity_estimate():
+    """`motionet video --camera-space` has no use for world up: the pipeline asks the predictor
+    not to estimate it, and gets the same camera-frame motion."""
+    from model.inference import Predictor
+    from model.keypoints import Keypoints2D
+    from model.network import MotioNet, NetworkConfig
+    from motionet_cli import pipeline as P
+    from motionet_cli.progress import Reporter
+
+    torch.manual_seed(0)
+    predictor = Predictor(MotioNet(NetworkConfig(channels=16, stages=2)).eval(), source="random-init", refine=None,
+                          gravity=GravityNet(GravityConfig(channels=16, dilations=(1, 2))).eval())
+    pts = np.zeros((30, 17, 3))
+    pts[..., :2] = S.tpose_positions(np.full(10, 0.2))[:, :2] * np.array([300, -300]) + [320, 240]
+    pts[..., 2] = 0.9
+    kp = Keypoints2D(pts, 30.0, (640, 480), "test")
+    world, _, _, _ = P.estimate_motion(kp, predictor, P.PipelineOptions(foot_ik=False), Reporter())
+    assert predictor.last_gravity is not None
+    camera, _, _, _ = P.estimate_motion(kp, predictor, P.PipelineOptions(camera_space=True, foot_ik=False), Reporter())
+    assert predictor.last_gravity is None
+    direct = predictor.predict(kp, height_m=P.resolve_height(None)[0])
+    np.testing.assert_allclose(camera.root_positions, direct.root_positions, atol=1e-9)

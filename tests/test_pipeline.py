@@ -118,7 +118,7 @@ def test_default_height():
 class FixedHeightPredictor(FakePredictor):
     """A predictor that ignores the requested height (always 1.50 m): the pipeline must rescale."""
 
-    def predict(self, kp, focal_px=None, height_m=1.75, progress=None):
+    def predict(self, kp, focal_px=None, height_m=1.75, progress=None, estimate_up=True):
         return super().predict(kp, focal_px=focal_px, height_m=1.5, progress=progress)
 
 
@@ -146,7 +146,7 @@ def test_camera_space_keeps_the_predictor_output():
 def test_foot_ik_gets_the_floor_only_in_world_space(monkeypatch):
     import importlib
 
-    FI = importlib.import_module("model.postprocess.foot_ik")  # the package re-exports the function
+    FI = importlib.import_module("model.postprocess.feet")  # where the pipeline's foot IK is called
     seen = []
     real = FI.foot_ik
 
@@ -181,7 +181,7 @@ class TiltedGravityPredictor(FakePredictor):
         self.tilts = list(tilts_deg)
         self.last_gravity = None
 
-    def predict(self, kp, focal_px=None, height_m=1.75, progress=None):
+    def predict(self, kp, focal_px=None, height_m=1.75, progress=None, estimate_up=True):
         from model.gravity import GravityEstimate
 
         tilt = np.deg2rad(self.tilts[len(self.calls)])

@@ -1,0 +1,36 @@
+"""The feet after the world frame is set: contacts read from the motion itself, then foot IK
+that pins each planted foot. One function, so that `motionet video` and the world-frame
+evaluation (`model.world_eval`) cannot drift apart."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..motion import Motion
+from .contacts import ContactReport, add_motion_contacts
+from .foot_ik import FootIKReport, foot_ik
+from .world import standing_ankle_height
+
+
+@dataclass(frozen=True)
+class PlantedFeet:
+    motion: Motion
+    contact_report: ContactReport | None  # None in camera space or without motion contacts
+    ik_report: FootIKReport | None  # None without foot IK
+
+
+def plant_feet(motion: Motion, on_floor: bool = True, motion_contacts: bool = True,
+               pin: bool = True) -> PlantedFeet:
+    """Contacts and foot IK for a motion placed by `world.to_world` (`on_floor`: its floor is
+    Y = 0, so an ankle in contact stands `standing_ankle_height` above it) or left in camera
+    space (no floor: no contacts are read from the motion, and each pin keeps its own mean
+    height). motion_contacts: add the contacts the motion shows (a still ankle on the floor,
+    `contacts.add_motion_contacts`) to the network's; pin: run `foot_ik`."""
+    ground_y = standing_ankle_height(motion.bones) if on_floor else None
+    contact_report = None
+    if on_floor and motion_contacts:
+        motion, contact_report = add_motion_contacts(motion, ground_y)
+    ik_report = None
+    if pin:
+        motion, ik_report = foot_ik(motion, ground_y=ground_y)
+    return PlantedFeet(motion, contact_report, ik_report)
