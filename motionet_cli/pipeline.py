@@ -662,21 +662,27 @@ def write_people_outputs(people: Sequence[PersonOutputs], units: str) -> list[tu
 
 def write_views(
     job: Job,
-    motion: Motion,
-    kp: Keypoints2D,
+    motion: Motion | Sequence[Motion],
+    kp: Keypoints2D | Sequence[Keypoints2D],
     report: MotionReport,
     reporter: Reporter,
     video: Path | None = None,
 ) -> tuple[Path, ...]:
     """The job's --preview video (decoding `video` again, frame by frame; None: keypoints on a
     blank canvas) and --plots PNGs, each written atomically after the outputs are in place, so a
-    failure here never costs the exported motion. Returns the paths written."""
+    failure here never costs the exported motion. Returns the paths written.
+
+    With one motion and keypoint set per person (`--person all`, one shared world frame and
+    `report` the first person's) the preview shows everyone, each in their own colour, and
+    the plots go to one subfolder per person (`person1/`, ...)."""
+    several = isinstance(motion, (list, tuple))
+    motions = list(motion) if several else [motion]
     written: list[Path] = []
     if job.preview is not None:
         from .render.preview import render_pipeline_preview
 
         job.preview.parent.mkdir(parents=True, exist_ok=True)  # a --preview FOLDER/ is created on use
-        with reporter.stage(f"rendering {job.preview.name}", total=motion.num_frames) as update:
+        with reporter.stage(f"rendering {job.preview.name}", total=motions[0].num_frames) as update:
             stats = render_pipeline_preview(
                 job.preview, motion, kp, report.world_alignment, report.focal_px, report.world_aligned,
                 video=video, progress=update,
@@ -686,7 +692,10 @@ def write_views(
     if job.plots_dir is not None:
         from .render.plots import write_plots
 
-        written.extend(write_plots(motion, job.plots_dir, title=job.input.name))
+        for k, m in enumerate(motions, start=1):
+            folder = job.plots_dir / f"person{k}" if several else job.plots_dir
+            title = f"{job.input.name}, person {k}" if several else job.input.name
+            written.extend(write_plots(m, folder, title=title))
     return tuple(written)
 
 
@@ -807,6 +816,7 @@ def run_video_people(
               for k, (kp, (exported, _), (_, report, *_)) in enumerate(zip(kps, edited, estimated, strict=True),
                                                                        start=1)]
     written = write_people_outputs(people, options.units)
+    views = write_views(job, [motion for motion, *_ in estimated], kps, estimated[0][1], reporter, video=job.input)
     export_s = (time.perf_counter() - t2) / len(people)
 
     results = []
@@ -821,7 +831,8 @@ def run_video_people(
             frames_missing=kp.frames_missing(), report=report,
             timings=StageTimings(keypoints_s=t1 - t0 if k == 1 else 0.0, network_s=net_s, postprocess_s=post_s,
                                  export_s=export_s),
-            outputs=outputs, keypoints_dir=people[k - 1].keypoints_dir, edit_report=edit_report,
+            outputs=outputs + (views if k == 1 else ()), keypoints_dir=people[k - 1].keypoints_dir,
+            edit_report=edit_report,
         ))
     return results
 

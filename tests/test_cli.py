@@ -644,10 +644,38 @@ def test_person_all_writes_one_output_per_person_and_summarises_each(tmp_path, c
     assert not list(tmp_path.rglob("*.partial"))
 
 
+def test_person_all_writes_one_preview_of_everyone_and_plots_per_person(tmp_path, capsys, predictor):
+    """--person all --preview: one video of the scene, in the people's colours
+    (render.preview.PERSON_COLOURS; the fake predictor puts both on the same spot, so the one
+    drawn last shows: tests/test_render.py checks two people apart); --plots: a subfolder each."""
+    import cv2
+
+    from motionet_cli.render.preview import person_colours
+
+    pytest.importorskip("matplotlib")
+    clip = write_fake_video(tmp_path / "clip.mp4", 5)
+    code, out, err = run(capsys, "video", clip, "-o", f"{tmp_path / 'out'}/", "--person", "all",
+                         "--preview", tmp_path / "all.mp4", "--plots", tmp_path / "plots")
+    assert code == 0, err
+    cap = cv2.VideoCapture(str(tmp_path / "all.mp4"))  # the real OpenCV: the fixture fakes detectors.video
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 5
+    cap.set(cv2.CAP_PROP_POS_FRAMES, 2)
+    ok, frame = cap.read()
+    cap.release()
+    assert ok
+    height, total = frame.shape[:2]
+    width = (total - height) // 2  # input | camera view | side view (square), the first two equally wide
+    camera_view = frame[:, width:2 * width].astype(int)
+    last = person_colours(1, ("spine",))[0].astype(int)  # person 2's midline colour
+    assert (np.abs(camera_view - last).sum(axis=-1) < 30).sum() > 10
+    for k in (1, 2):
+        assert len(list((tmp_path / "plots" / f"person{k}").glob("*.png"))) == 4
+    assert out.count("all.mp4") == 1  # listed once, with person 1's outputs
+
+
 @pytest.mark.parametrize("args, words", [
     (["--person", "two"], ["--person", "'all'"]),
     (["--person", "0"], ["--person", "from 1"]),
-    (["--person", "all", "--preview", "p.mp4"], ["--preview", "--person all"]),
     (["--person", "all", "--detector", "onnx"], ["--person all", "blazepose"]),
 ])
 def test_person_all_and_bad_person_values_are_one_line_errors(tmp_path, capsys, predictor, args, words):

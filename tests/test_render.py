@@ -363,3 +363,36 @@ def test_plots_are_written(tmp_path):
         assert img is not None and img.shape[0] > 200 and img.shape[1] > 400
         assert len(np.unique(img.reshape(-1, 3), axis=0)) > 20  # drawn, not a blank page
     assert sorted(x.name for x in (tmp_path / "plots").iterdir()) == sorted(plots.PLOT_NAMES)
+
+
+def test_preview_of_two_people_draws_each_in_their_own_colour():
+    """Two people side by side in one world frame: in the input and camera-view panels every
+    joint of each lands on its own pixel in that person's colour (`person_colours`: the side
+    shading of person k's hue), and the side view frames them both."""
+    focal, size = 500.0, (400, 300)
+    people = [tpose_motion(T=2, root=(x, 0.0, -5.0)) for x in (-1.0, 1.0)]
+    clips, kps = [], []
+    for motion in people:
+        pos = motion.positions()
+        xy = normalised_to_pixels(pos[..., :2] / (-pos[..., 2:3]), size, focal)
+        kps.append(Keypoints2D(points=np.concatenate([xy, np.ones(xy.shape[:-1] + (1,))], axis=-1), fps=30.0,
+                               image_size=size))
+        clips.append(scene.clip_from_motion(motion))
+    cam = CV.camera_from_alignment(np.eye(3), np.zeros(3), focal, size)
+    r = preview.PreviewRenderer(clips, kps, cam, floor=False)
+    img = r.render(0)
+    scale = 480 / 300
+    colours = [preview.person_colours(k, S.JOINT_NAMES) for k in range(2)]
+    assert not np.array_equal(colours[0], colours[1])
+    for k, kp in enumerate(kps):
+        for j in (S.JOINT_INDEX["spine"], S.JOINT_INDEX["left_elbow"], S.JOINT_INDEX["right_knee"]):
+            p_in = kp.points[0, j, :2] * scale
+            assert pixel(img, p_in) == tuple(int(c) for c in colours[k][j]), (k, S.JOINT_NAMES[j])
+            assert pixel(img, p_in + [r.input_size[0], 0]) == tuple(int(c) for c in colours[k][j]), (k, S.JOINT_NAMES[j])
+    # Left lighter, right darker than the person's midline colour: the sides still read.
+    spine, left, right = (colours[0][S.JOINT_INDEX[n]].astype(int) for n in ("spine", "left_elbow", "right_elbow"))
+    assert left.sum() > spine.sum() > right.sum()
+    # The side camera follows the pair: the group's centre, between the two roots.
+    assert abs(r.framing.track[0][0]) < 0.05
+    with pytest.raises(ValueError, match="keypoint sets"):
+        preview.PreviewRenderer(clips, kps[:1], cam)

@@ -51,7 +51,8 @@ PreviewOpt = Annotated[
         "--preview",
         metavar="FILE.mp4",
         help="Also write a side-by-side video: the input with its 2D keypoints, the 3D skeleton from "
-        "the camera and from the side, floor grid and foot contacts (FOLDER/ for several inputs).",
+        "the camera and from the side, floor grid and foot contacts (FOLDER/ for several inputs; with "
+        "--person all, everyone in one video, each in their own colour).",
         show_default=False,
         rich_help_panel=VIEW_PANEL,
     ),
@@ -178,8 +179,6 @@ def video(
     rank = None if every_person else parse_person(person)
     if every_person and detector is not DetectorName.blazepose:
         raise CliError("--person all works with the blazepose detector only")
-    if every_person and (preview is not None or plots is not None):
-        raise CliError("--preview and --plots show one person; with --person all pass --person N to see person N")
     if choose_first and detector is not DetectorName.blazepose:
         raise CliError("--choose-first works with the blazepose detector only")
     check_threads(threads)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,7 +22,7 @@ from model.keypoints import Keypoints2D
 from model import skeleton as S
 
 from .camera_view import ViewCamera, camera_from_alignment, fit_distance, orbit_camera, yaw_of_camera
-from .draw import PALETTE, Palette, canvas, draw_keypoints, draw_label, draw_legend, joint_colours
+from .draw import PALETTE, Palette, canvas, draw_keypoints, draw_label, draw_legend, joint_colours, joint_side
 from .scene import ORBIT_FOCAL_PER_HEIGHT, SkeletonClip, clip_from_motion, framing, grid_for, render_view, style_for
 from .writers import video_writer
 
@@ -59,21 +59,51 @@ class PreviewStats:
                 f"decode {self.ms_per_frame(self.decode_s):.1f} ms/frame")
 
 
+# One colour per person when several are drawn (BGR): distinct from each other, from the
+# yellow of the contact rings and from the grey background; person 1 keeps the usual
+# left-blue / right-red joints, so a one-person preview looks as it always did.
+PERSON_COLOURS: tuple[tuple[int, int, int], ...] = (
+    (80, 200, 80),  # green
+    (220, 80, 220),  # magenta
+    (230, 170, 60),  # sky blue
+    (60, 140, 255),  # orange
+    (200, 200, 90),  # teal
+    (160, 100, 240),  # pink
+)
+
+
+def person_colours(person: int, names: Sequence[str]) -> np.ndarray:
+    """Joint colours `(J, 3)` BGR of person `person` (0-based) of several: one solid colour per
+    person, the left side drawn a little lighter and the right a little darker so the sides
+    still read."""
+    base = np.array(PERSON_COLOURS[person % len(PERSON_COLOURS)], dtype=np.float64)
+    side = np.array([joint_side(n) for n in names])
+    out = np.tile(base, (len(names), 1))
+    out[side > 0] = base + 0.35 * (255.0 - base)
+    out[side < 0] = 0.7 * base
+    return out.round().astype(np.uint8)
+
+
 class PreviewRenderer:
     """Composes the three preview panels for each frame of a clip.
 
     clip: the reconstructed motion (17 joints, world frame: Y up, floor at y = 0 when
-        `floor` is on). keypoints: the 2D keypoints the motion came from (same frames).
+        `floor` is on), or a sequence of them for people filmed together (`--person all`: one
+        shared world frame), each drawn in its own colour (`PERSON_COLOURS`) and labelled.
+    keypoints: the 2D keypoints the motion came from (same frames), one per clip.
     camera: the video's camera in that world frame, at the keypoints' full image size.
     floor: draw the ground grid (off for --camera-space, which has no floor).
     """
 
-    def __init__(self, clip: SkeletonClip, keypoints: Keypoints2D, camera: ViewCamera, floor: bool = True,
-                 height: int = PREVIEW_HEIGHT, palette: Palette = PALETTE):
-        self.clip = clip
-        self.keypoints = keypoints
+    def __init__(self, clip: SkeletonClip | Sequence[SkeletonClip], keypoints: Keypoints2D | Sequence[Keypoints2D],
+                 camera: ViewCamera, floor: bool = True, height: int = PREVIEW_HEIGHT, palette: Palette = PALETTE):
+        self.clips = (clip,) if isinstance(clip, SkeletonClip) else tuple(clip)
+        self.keypoint_sets = (keypoints,) if isinstance(keypoints, Keypoints2D) else tuple(keypoints)
+        if not self.clips or len(self.clips) != len(self.keypoint_sets):
+            raise ValueError(f"{len(self.clips)} clips but {len(self.keypoint_sets)} keypoint sets")
+        self.clip, self.keypoints = self.clips[0], self.keypoint_sets[0]
         self.palette = palette
-        w, h = keypoints.image_size
+        w, h = self.keypoints.image_size
         self.input_size = (_even(w * height / h), _even(height))
         self.height = self.input_size[1]
         # Keypoint pixels -> panel pixels (per axis: the even rounding may change the aspect a hair).
@@ -81,12 +111,21 @@ class PreviewRenderer:
         self.camera = ViewCamera(camera.rotation, camera.position, camera.focal_px * self.input_size[1] / h,
                                  self.input_size)
         self.side_size = (self.height, self.height)
-        fr = framing(clip)
+        # Framed as one clip whose joints are everyone's: the side camera follows the group.
+        fr = framing(self.clip if len(self.clips) == 1 else dataclasses.replace(
+            self.clip, positions=np.concatenate([c.positions for c in self.clips], axis=1),
+            parents=tuple(p + k * len(c.parents) if p >= 0 else -1 for k, c in enumerate(self.clips) for p in c.parents),
+            joint_names=tuple(n for c in self.clips for n in c.joint_names), contacts=None, contact_joints=()))
         # The pipeline's world alignment puts the floor at y = 0 by definition: no guessing.
         self.framing = dataclasses.replace(fr, floor_y=0.0) if floor else fr
         self.floor = floor
-        self.colours = joint_colours(clip.joint_names, palette)
-        self.kp_colours = joint_colours(S.JOINT_NAMES, palette)
+        if len(self.clips) == 1:
+            self.colour_sets = (joint_colours(self.clip.joint_names, palette),)
+            self.kp_colour_sets = (joint_colours(S.JOINT_NAMES, palette),)
+        else:
+            self.colour_sets = tuple(person_colours(k, c.joint_names) for k, c in enumerate(self.clips))
+            self.kp_colour_sets = tuple(person_colours(k, S.JOINT_NAMES) for k in range(len(self.clips)))
+        self.colours, self.kp_colours = self.colour_sets[0], self.kp_colour_sets[0]
         self.side_yaw = yaw_of_camera(camera) + 90.0
         self.side_focal = ORBIT_FOCAL_PER_HEIGHT * self.height
         self.side_distance = fit_distance(max(self.framing.person_extent_m, 2.0), self.side_focal, self.height, 0.85)
@@ -112,23 +151,41 @@ class PreviewRenderer:
             img = canvas(self.input_size, self.palette)
         else:
             img = cv2.resize(frame, self.input_size, interpolation=cv2.INTER_LINEAR)  # INTER_AREA: 10x slower
-        if t < self.keypoints.num_frames:
-            pts = np.array(self.keypoints.points[t], dtype=np.float64)
+        thickness, radius = style_for(self.input_size)
+        several = len(self.clips) > 1
+        for k, (kp, colours) in enumerate(zip(self.keypoint_sets, self.kp_colour_sets)):
+            if t >= kp.num_frames:
+                continue
+            pts = np.array(kp.points[t], dtype=np.float64)
             pts[:, :2] *= self.kp_scale
-            thickness, radius = style_for(self.input_size)
-            draw_keypoints(img, pts, S.PARENTS, self.kp_colours, thickness=thickness, radius=radius)
+            draw_keypoints(img, pts, S.PARENTS, colours, thickness=thickness, radius=radius)
+            seen = pts[:, 2] > 0
+            if several and seen.any():  # "1", "2", ... above each person's head
+                x, y = pts[seen, 0].mean(), pts[seen, 1].min() - 4 * radius
+                draw_label(img, str(k + 1), (int(x), int(max(y, 12))), palette=self.palette)
         draw_label(img, f"input + 2D keypoints   #{t}  {t / self.clip.fps:.2f} s", palette=self.palette)
-        draw_legend(img, self.palette)
+        if several:
+            draw_label(img, f"{len(self.clips)} people, one colour each", (8, 44), palette=self.palette)
+        else:
+            draw_legend(img, self.palette)
         return img
+
+    def _view(self, t: int, camera: ViewCamera, grid, label: str) -> np.ndarray:
+        """Everyone through `camera` onto one canvas (the grid under the first person)."""
+        if len(self.clips) == 1:
+            return render_view(self.clip, t, camera, grid, label=label, colours=self.colours, palette=self.palette)
+        img = None
+        for k, (clip, colours) in enumerate(zip(self.clips, self.colour_sets)):
+            img = render_view(clip, min(t, clip.num_frames - 1), camera, grid if k == 0 else None,
+                              colours=colours, palette=self.palette, image=img)
+        return draw_label(img, label, palette=self.palette)
 
     def render(self, t: int, frame: np.ndarray | None = None) -> np.ndarray:
         """The composite `(height, width, 3)` BGR frame for frame `t` and its input image."""
         left = self.input_panel(t, frame)
-        middle = render_view(self.clip, t, self.camera, self.camera_grid, label="3D, camera view",
-                             colours=self.colours, palette=self.palette)
+        middle = self._view(t, self.camera, self.camera_grid, "3D, camera view")
         side_grid = grid_for(self.framing, t, follow=True) if self.floor else None
-        right = render_view(self.clip, t, self.side_camera(t), side_grid, label="3D, side view",
-                            colours=self.colours, palette=self.palette)
+        right = self._view(t, self.side_camera(t), side_grid, "3D, side view")
         return np.concatenate([left, middle, right], axis=1)
 
 
@@ -170,26 +227,29 @@ def write_preview(
 def render_pipeline_preview(
     path: str | Path,
     motion,
-    keypoints: Keypoints2D,
+    keypoints: Keypoints2D | Sequence[Keypoints2D],
     alignment,
     focal_px: float,
     world_aligned: bool,
     video: str | Path | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> PreviewStats:
-    """The pipeline's preview: `motion` (a `model.motion.Motion` after post-processing),
-    the `keypoints` it came from, the `alignment` (`model.postprocess.world.WorldAlignment`)
-    and focal length that relate it to the video's camera, and the input `video` (None for
-    OpenPose input: keypoints on a blank canvas of the image size)."""
-    clip = clip_from_motion(motion)
+    """The pipeline's preview: `motion` (a `model.motion.Motion` after post-processing, or one
+    per person for `--person all`, all in one world frame), the `keypoints` it came from (one
+    per motion), the `alignment` (`model.postprocess.world.WorldAlignment`, shared by the
+    people) and focal length that relate it to the video's camera, and the input `video` (None
+    for OpenPose input: keypoints on a blank canvas of the image size)."""
+    several = isinstance(motion, (list, tuple))
+    clips = [clip_from_motion(m) for m in motion] if several else clip_from_motion(motion)
+    first = keypoints[0] if several else keypoints
     if alignment is None:  # camera space: world = camera frame
-        camera = camera_from_alignment(np.eye(3), np.zeros(3), focal_px, keypoints.image_size)
+        camera = camera_from_alignment(np.eye(3), np.zeros(3), focal_px, first.image_size)
     else:
-        camera = camera_from_alignment(alignment.matrix(), alignment.translation, focal_px, keypoints.image_size)
-    renderer = PreviewRenderer(clip, keypoints, camera, floor=world_aligned)
+        camera = camera_from_alignment(alignment.matrix(), alignment.translation, focal_px, first.image_size)
+    renderer = PreviewRenderer(clips, keypoints, camera, floor=world_aligned)
     frames = None
     if video is not None:
         from detectors.video import iter_frames
 
         frames = iter_frames(video)
-    return write_preview(path, renderer, frames, motion.fps, progress)
+    return write_preview(path, renderer, frames, (motion[0] if several else motion).fps, progress)
