@@ -1,7 +1,7 @@
 """`motionet video` with people around, against the bare BlazePose loop, alternated in one run.
 
     python bench/bench_people.py [--video ../shared/data/video/sports2d_demo.mp4] [--bounce 4]
-                                 [--runs 2] [--threads 2] [--modes default choose-first all]
+                                 [--runs 2] [--threads 2] [--modes default choose-first choose-first@15 all]
                                  [--weights FILE]
                                  [--json bench/results/people.json]
 
@@ -22,6 +22,7 @@ Each run times, one after the other, fresh processes:
   the clip, every image tile tracking everyone, the choice made at the end);
 - `choose-first`: the same with `--choose-first` (the choose pass over every 6th frame, then one
   tracker on the chosen person; this was `default` when RESULTS section 9 was measured);
+- `choose-first@N`, `all@N`: the same with `--choose-every N` (the choose pass on every N-th frame);
 - `all`: `motionet video CLIP -o OUT/ --person all -q --threads N` (every person found, one
   tracker each), on the clips with several people;
 - `before` (with `--before DIR`, a checkout of an earlier commit, e.g. `git worktree add` or
@@ -52,6 +53,15 @@ from bench_end_to_end import cli_command, random_weights  # noqa: E402
 TARGETS = {("people", "default"): 1.15, ("demo", "default"): 1.15, ("one person", "default"): 1.0,
            ("people", "choose-first"): 1.15, ("demo", "choose-first"): 1.15, ("one person", "choose-first"): 1.0,
            ("people", "all"): 3.2, ("demo", "all"): 3.2}
+
+
+def _mode(text: str) -> str:
+    """A --modes entry: one of the modes, choose-first and all optionally with @N (--choose-every N)."""
+    base, at, every = text.partition("@")
+    if base not in ("default", "choose-first", "all", "before") or (at and (base not in ("choose-first", "all")
+                                                                          or not every.isdigit() or int(every) < 1)):
+        raise argparse.ArgumentTypeError(f"unknown mode {text!r}")
+    return text
 
 
 def child_bare(video: Path) -> dict:
@@ -103,7 +113,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=2)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--weights", type=Path, default=None)
-    ap.add_argument("--modes", nargs="+", default=["default", "all"], choices=["default", "choose-first", "all", "before"])
+    ap.add_argument("--modes", nargs="+", default=["default", "all"], type=_mode,
+                    help="default, choose-first, all, before; choose-first@N and all@N pass --choose-every N")
     ap.add_argument("--before", type=Path, default=None, help="a checkout of an earlier commit, for --modes before")
     ap.add_argument("--clips", nargs="+", default=["demo", "people", "one person"],
                     choices=["demo", "people", "one person"])
@@ -141,9 +152,12 @@ def main(argv: list[str] | None = None) -> int:
         def command(clip: Path, mode: str) -> list[str]:
             if mode == "bare":
                 return me + ["--video", str(clip), "--child", "bare"]
-            out = [str(tmp / "all") + "/", "--person", "all"] if mode == "all" else [str(tmp / "out.bvh")]
-            if mode == "choose-first":
+            base, _, every = mode.partition("@")
+            out = [str(tmp / "all") + "/", "--person", "all"] if base == "all" else [str(tmp / "out.bvh")]
+            if base == "choose-first":
                 out.append("--choose-first")
+            if every:
+                out += ["--choose-every", every]
             return cli_command() + ["video", str(clip), "-o", *out, "-q", "--threads", str(args.threads),
                                     "--weights", str(weights)]
 
@@ -154,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
                 raise SystemExit("--modes before needs --before DIR")
             return {"PYTHONPATH": str(args.before.resolve()), "PYTHONDONTWRITEBYTECODE": "1"}
 
-        plan = [(c, m) for c in clips for m in ["bare", *args.modes] if not (c == "one person" and m == "all")]
+        plan = [(c, m) for c in clips for m in ["bare", *args.modes] if not (c == "one person" and m.startswith("all"))]
         walls: dict[tuple[str, str], list[float]] = {key: [] for key in plan}
         cpus: dict[tuple[str, str], list[float]] = {key: [] for key in plan}
         bare_found: dict[str, int] = {}
@@ -184,7 +198,7 @@ def main(argv: list[str] | None = None) -> int:
         per_run = [w / b for w, b in zip(walls[(clip, mode)], walls[(clip, "bare")])]
         cpu_per_run = [w / b for w, b in zip(cpus[(clip, mode)], cpus[(clip, "bare")])]
         ratio, cpu_ratio = statistics.median(per_run), statistics.median(cpu_per_run)
-        target = TARGETS.get((clip, mode))
+        target = TARGETS.get((clip, mode.partition("@")[0]))
         ratios[f"{clip} / {mode}"] = {"ratio": ratio, "per_run": per_run, "cpu_ratio": cpu_ratio,
                                       "cpu_per_run": cpu_per_run, "target": target}
         rows.append([clip, mode, wall, cpu, f"{ratio:.3f} ({', '.join(f'{x:.2f}' for x in per_run)})",

@@ -38,7 +38,7 @@ class Detector(Protocol):
 
 def make_detector(name: str = DEFAULT_DETECTOR, model_path: Path | None = None,
                   person: int | None = None, max_people: int | None = None,
-                  parallel_frames: int | None = None) -> Detector:
+                  parallel_frames: int | None = None, choose_every: int | None = None) -> Detector:
     """The detector called `name` ("blazepose", the default, or "onnx").
 
     model_path: the ONNX pose model, required for "onnx" (and only used by it).
@@ -48,6 +48,8 @@ def make_detector(name: str = DEFAULT_DETECTOR, model_path: Path | None = None,
         image tile; None = as many as `person` asks for, 1 by default (detectors.blazepose).
     parallel_frames: consecutive frames BlazePose works on at once, each tile's trackers taking
         turns; None = detectors.blazepose.PHASES (2), 1 = one tracker per tile.
+    choose_every: frames between the choose pass's searches for people when BlazePose chooses,
+        then follows (frames it can read twice); None = detectors.person_choice.CHOOSE_EVERY.
     Raises InputError for an unknown name, a missing or unusable model, or a bad person number.
     """
     if person is not None and int(person) < 1:
@@ -56,13 +58,18 @@ def make_detector(name: str = DEFAULT_DETECTOR, model_path: Path | None = None,
         raise InputError(f"max people must be 1 or more, got {max_people}")
     if parallel_frames is not None and int(parallel_frames) < 1:
         raise InputError(f"parallel frames must be 1 or more, got {parallel_frames}")
+    if choose_every is not None and int(choose_every) < 1:
+        raise InputError(f"choose every must be 1 or more frames, got {choose_every}")
     if name == "blazepose":
         if model_path is not None:
             raise InputError("a detector model is only used with the onnx detector", model_path)
         from detectors.blazepose import BlazePoseDetector
 
-        return BlazePoseDetector(person=person, max_people=max_people, phases=parallel_frames)
+        return BlazePoseDetector(person=person, max_people=max_people, phases=parallel_frames,
+                                 choose_every=choose_every)
     if name == "onnx":
+        if choose_every is not None:
+            raise InputError("choosing on every N-th frame is for the blazepose detector only")
         if model_path is None:
             raise InputError("the onnx detector needs a pose model file (FILE.onnx)")
         from detectors.onnx_pose import OnnxPoseDetector

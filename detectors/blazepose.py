@@ -579,6 +579,8 @@ class BlazePoseDetector:
         with someone tracked too, at ~1.65x the cost).
     tiles: split wide frames for the person detector (see TasksPoseSource); False is ~2x faster.
     phases: consecutive frames worked on at once, each tile's trackers taking turns; None = PHASES.
+    choose_every: frames between the choose pass's searches (frames it can read twice);
+        None = `person_choice.CHOOSE_EVERY`, fewer for short clips (`person_choice.choose_stride`).
     After `detect`, `last_choice` says whom it followed and `last_landmarks` holds their
     `(T, 33, 3)` raw landmarks.
     """
@@ -587,8 +589,10 @@ class BlazePoseDetector:
 
     def __init__(self, person: int | None = None, max_people: int | None = None,
                  min_confidence: float = MIN_CONFIDENCE, params: tr.TrackingParams = tr.DEFAULT_PARAMS,
-                 quiet: bool = True, tiles: bool = True, phases: int | None = None):
+                 quiet: bool = True, tiles: bool = True, phases: int | None = None,
+                 choose_every: int | None = None):
         self.person = person
+        self.choose_every = choose_every
         self.tiles = tiles
         self.phases = PHASES if phases is None else int(phases)
         self.max_people = people_per_tile(person, max_people)
@@ -622,8 +626,10 @@ class BlazePoseDetector:
                                   *((1, 1) if choose else (SEARCH_EVERY, COPY_SEARCH_EVERY)))
         try:
             if choose and isinstance(source, TasksPoseSource):
+                every = None if self.choose_every is None else pc.choose_stride(
+                    len(frames) if hasattr(frames, "__len__") else info.frame_count, self.choose_every)
                 people = choose_then_follow(frames, info, source, ranks, self.phases, progress, self.params,
-                                            self.quiet)
+                                            self.quiet, every)
             elif ranks is not None and len(ranks) == 1:
                 people = [FollowedPerson(*follow_person(frames, info, source, blazepose_keypoints, ranks[0],
                                                         progress, self.params))]

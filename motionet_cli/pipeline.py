@@ -99,6 +99,7 @@ class DetectorOptions:
     max_people: int | None = None  # BlazePose: people tracked per tile; None = the detector's choice
     every_person: bool = False  # --person all: follow everyone found (person is then None)
     parallel_frames: int | None = None  # BlazePose: frames worked on at once; None = its default
+    choose_every: int | None = None  # BlazePose: frames between the choose pass's searches; None = its default
 
 
 @dataclass(frozen=True)
@@ -708,7 +709,7 @@ def make_detector(options: DetectorOptions) -> Detector:
     if options.every_person and max_people is None:
         max_people = 2  # the choose pass then finds people who share a tile with someone else
     return _make(options.name, model_path=options.model_path, person=options.person,
-                 max_people=max_people, parallel_frames=options.parallel_frames)
+                 max_people=max_people, parallel_frames=options.parallel_frames, choose_every=options.choose_every)
 
 
 def run_video(

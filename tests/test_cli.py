@@ -172,6 +172,24 @@ def test_video_reads_the_clip_once_unless_choose_first_or_person_all(tmp_path, c
         assert seen == expected, extra
 
 
+def test_choose_every_reaches_the_detector_and_needs_a_choose_pass(tmp_path, capsys, monkeypatch):
+    install_fake_video_stack(monkeypatch, FakePredictor())
+    made = sys.modules["detectors.base"].made
+    clip = write_fake_video(tmp_path / "dance.mp4", 5)
+    for extra, expected in ((["--choose-first"], None), (["--choose-first", "--choose-every", "15"], 15),
+                            (["--person", "all", "--choose-every", "3"], 3)):
+        made.clear()
+        out = [f"{tmp_path / 'all'}/"] if "all" in extra else [tmp_path / "a.bvh"]
+        code, _, err = run(capsys, "--quiet", clip, "-o", *out, *extra)
+        assert code == 0, err
+        assert [m["choose_every"] for m in made] == [expected], extra
+    for extra, words in ((["--choose-every", "15"], ["--choose-every", "--choose-first"]),
+                         (["--choose-first", "--choose-every", "0"], ["--choose-every", "1 or more"])):
+        code, _, err = run(capsys, clip, "-o", tmp_path / "b.bvh", *extra)
+        assert_one_line_error(code, err, *words)
+    assert not (tmp_path / "b.bvh").exists()
+
+
 def test_choose_first_is_blazepose_only(tmp_path, capsys, predictor):
     clip = write_fake_video(tmp_path / "clip.mp4", 3)
     code, _, err = run(capsys, "video", clip, "-o", tmp_path / "a.bvh", "--choose-first", "--detector", "onnx")

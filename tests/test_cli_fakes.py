@@ -129,9 +129,9 @@ def install_fake_video_stack(monkeypatch, predictor: FakePredictor, on_frame: Ca
                 progress(n)  # detectors.base.Detector: frames done so far
             return fake_keypoints(n, fps=info.fps, size=(info.width, info.height))
 
-    def make_detector(name, model_path=None, person=None, max_people=None, parallel_frames=None):
+    def make_detector(name, model_path=None, person=None, max_people=None, parallel_frames=None, choose_every=None):
         Detector.made.append({"name": name, "person": person, "max_people": max_people,
-                              "parallel_frames": parallel_frames})
+                              "parallel_frames": parallel_frames, "choose_every": choose_every})
         return Detector(person)
 
     video_mod = types.ModuleType("detectors.video")

@@ -131,6 +131,10 @@ def video(
         bool,
         typer.Option("--choose-first", help="BlazePose reads the clip twice: it chooses whom to follow on every 6th frame, then follows only that person (what --person all always does). With people around it took 0.68x the default's time, with one person in view 1.39x (bench/RESULTS.md section 9); keypoints may differ slightly.", rich_help_panel=DETECT_PANEL),
     ] = False,
+    choose_every: Annotated[
+        int | None,
+        typer.Option("--choose-every", metavar="N", help="With --choose-first or --person all: search for people on every N-th frame while choosing whom to follow (default: 6; more is faster, and may split or miss people seen only briefly).", show_default=False, rich_help_panel=DETECT_PANEL),
+    ] = None,
     max_people: Annotated[
         int | None,
         typer.Option("--max-people", metavar="N", help="People BlazePose tracks at once in each image tile (with --choose-first or --person all: while it looks for everyone on every 6th frame; default: 1, or N for --person N, 2 for --person all). More finds people who share a tile with someone else, at more detection time.", show_default=False, rich_help_panel=DETECT_PANEL),
@@ -188,6 +192,10 @@ def video(
         raise CliError(f"--max-people must be 1 or more, got {max_people}")
     if parallel_frames is not None and parallel_frames < 1:
         raise CliError(f"--parallel-frames must be 1 or more, got {parallel_frames}")
+    if choose_every is not None and choose_every < 1:
+        raise CliError(f"--choose-every must be 1 or more, got {choose_every}")
+    if choose_every is not None and not (choose_first or every_person):
+        raise CliError("--choose-every sets the choose pass of --choose-first or --person all; pass one of them")
     check_input_file(detector_model, "--detector-model")
     check_input_file(weights, "--weights")
     infos = [P.check_video(p) for p in inputs]
@@ -197,7 +205,8 @@ def video(
     P.set_threads(threads)
 
     det = P.DetectorOptions(name=detector.value, model_path=detector_model, person=rank, detect_fps=detect_fps,
-                             max_people=max_people, parallel_frames=parallel_frames, every_person=every_person)
+                             max_people=max_people, parallel_frames=parallel_frames, every_person=every_person,
+                             choose_every=choose_every)
     prepared = {job.input: (info, P.make_detector(det)) for job, info in zip(jobs, infos, strict=True)}
 
     def run_one(job: P.Job, predictor: P.Predictor, reporter: Reporter) -> P.PipelineResult:
