@@ -69,6 +69,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--val", type=Path, default=SHARED_MOCAP / "val")
     ap.add_argument("--cache", type=Path, default=common.REPO / "cache" / "mocap")
     ap.add_argument("--minutes", type=float, default=60.0)
+    ap.add_argument("--epochs", type=int, default=RECIPE["epochs"],
+                    help="upper bound in epochs of 23 steps: give the full run's to match its steps when this "
+                         "machine is faster now than then")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0, help="training seed; the clip draw uses it too")
     ap.add_argument("--resume", action="store_true")
@@ -91,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     full_steps = max(1, math.ceil(full.num_frames / (RECIPE["batch_size"] * mean_frames)))
     cfg = TrainConfig(data=(str(args.data),), val=(str(args.val),), out=str(args.out), minutes=args.minutes,
                       seed=args.seed, cache_dir=str(args.cache), val_every=FULL_VAL_EVERY,
-                      steps_per_epoch=full_steps, **RECIPE)
+                      steps_per_epoch=full_steps, **{**RECIPE, "epochs": args.epochs})
     trainer = Trainer(cfg, _PrintReporter(), library=library)
     print(f"learning curve: {len(library.clips)}/{len(full.clips)} clips ({args.fraction:.0%}), "
           f"{library.num_frames:,}/{full.num_frames:,} frames, {len(library.subjects())} subjects, "
