@@ -1,7 +1,8 @@
 """Learning curve (issue 20): the same MotioNet training recipe on a random share of the
 training clips, to tell whether more data or a better model is the lever.
 
-    python bench/learning_curve.py --fraction 0.25 --out runs/lc25 [--minutes 60] [--seed 0] [--resume]
+    python bench/learning_curve.py --fraction 0.25 --out runs/lc25 [--minutes 60] [--epochs 240]
+                                   [--seed 0] [--resume]
 
 The recipe is `motionet train`'s, with the options of the one-hour single-process run it is
 compared with (`RECIPE`; the 100 % point is that command on all clips):
@@ -11,9 +12,10 @@ compared with (`RECIPE`; the 100 % point is that command on all clips):
         --checkpoint-every 50 --ema 0.999 --threads 1
 
 The share is drawn by clip with a seeded generator (`subset_library`), so a `--resume` trains
-on the same clips. The schedule is driven by training wall time (`--minutes`), so every point
-gets the same number of steps; its epochs are the full library's 23 steps, so validation and
-checkpoints fall at the same steps as the full run's. Score the checkpoints with `bench/position_lifter.py evaluate
+on the same clips. Epochs are the full library's (23 steps), so validation and checkpoints fall
+at the same steps as the full run's. The cosine ends at `--minutes` of training or `--epochs`,
+whichever comes first: pass the full run's epoch count (240 for its 5,520 steps) so that a share
+trained on a quieter machine gets the same number of steps, not more. Score the checkpoints with `bench/position_lifter.py evaluate
 --motionet runs/lc25/last.pt ...`, which uses `motionet evaluate`'s code.
 """
 
