@@ -22,7 +22,6 @@ trained on a quieter machine gets the same number of steps, not more. Score the 
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 
@@ -84,16 +83,14 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     from model.library import build_library
-    from model.sampler import SamplerConfig
-    from model.train import Trainer, TrainConfig
+    from model.train import Trainer, TrainConfig, steps_per_epoch
 
     torch.set_num_threads(args.threads)
     full = build_library([args.data], cache_dir=args.cache)
     library = subset_library(full, args.fraction, args.seed)
     # Epochs of the full library's size (its steps per epoch, as `Trainer` computes them), so
     # every share validates and checkpoints at the same steps as the full run.
-    mean_frames = sum(SamplerConfig().clip_frames) / 2
-    full_steps = max(1, math.ceil(full.num_frames / (RECIPE["batch_size"] * mean_frames)))
+    full_steps = steps_per_epoch(full.num_frames, RECIPE["batch_size"])
     cfg = TrainConfig(data=(str(args.data),), val=(str(args.val),), out=str(args.out), minutes=args.minutes,
                       seed=args.seed, cache_dir=str(args.cache), val_every=FULL_VAL_EVERY,
                       steps_per_epoch=full_steps, **{**RECIPE, "epochs": args.epochs})

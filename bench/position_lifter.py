@@ -116,6 +116,7 @@ def load_lifter(path: Path) -> PositionLifter:
 
 def train(args: argparse.Namespace) -> int:
     from model import losses as L
+    from model.atomic import atomic_path
     from model.library import build_library
     from model.sampler import Sampler, SamplerConfig
     from model.train import compute_feature_stats
@@ -145,13 +146,12 @@ def train(args: argparse.Namespace) -> int:
     budget = 60.0 * args.minutes
 
     def save() -> None:
-        tmp = ckpt.with_suffix(".tmp")
-        torch.save({"model": net.state_dict(), "optimizer": optim.state_dict(), "sampler": sampler.state_dict(),
-                    "config": {**asdict(net.config), "dilations": list(net.config.dilations)},
-                    "step": step, "elapsed_seconds": elapsed, "history": history,
-                    "command": common.command_line(),
-                    "machine": json.loads(json.dumps(common.machine_info(), default=str))}, tmp)
-        tmp.replace(ckpt)
+        with atomic_path(ckpt) as tmp:
+            torch.save({"model": net.state_dict(), "optimizer": optim.state_dict(), "sampler": sampler.state_dict(),
+                        "config": {**asdict(net.config), "dilations": list(net.config.dilations)},
+                        "step": step, "elapsed_seconds": elapsed, "history": history,
+                        "command": common.command_line(),
+                        "machine": json.loads(json.dumps(common.machine_info(), default=str))}, tmp)
 
     net.train()
     window_loss, window_start = [], time.perf_counter()

@@ -503,8 +503,8 @@ def choose_then_follow(frames: Iterable[np.ndarray], info: VideoInfo, source: Ta
                        progress: Callable[[int], None] | None = None,
                        params: tr.TrackingParams = tr.DEFAULT_PARAMS, quiet: bool = True,
                        every: int | None = None) -> list[FollowedPerson]:
-    """Find the people on every `every`-th frame (None: `person_choice.choose_stride` of the
-    clip's length) with the tiled `source` (the choose pass, `detectors.person_choice`), then follow the people of `ranks` (1 = largest x most
+    """Find the people on every `every`-th frame (None: `person_choice.CHOOSE_EVERY`; fewer for
+    short clips, `person_choice.choose_stride`) with the tiled `source` (the choose pass, `detectors.person_choice`), then follow the people of `ranks` (1 = largest x most
     persistent; None = everyone found) on every frame, one landmark tracker each
     (`detectors.person_follow`). `frames` (BGR `(H, W, 3)` uint8) are read twice, so they must
     start over when iterated again (a list, `detectors.video.VideoFrames`). `progress(n)` goes
@@ -512,8 +512,8 @@ def choose_then_follow(frames: Iterable[np.ndarray], info: VideoInfo, source: Ta
     `person_choice.CHOOSE_SHARE` of the work. `source` is used up (closed by the caller).
     Raises InputError naming the video when nobody, or fewer people than a rank, is found."""
     share = pc.CHOOSE_SHARE
-    if every is None:
-        every = pc.choose_stride(len(frames) if hasattr(frames, "__len__") else info.frame_count)
+    every = pc.choose_stride(len(frames) if hasattr(frames, "__len__") else info.frame_count,
+                             pc.CHOOSE_EVERY if every is None else every)
     tracks, sampled = pc.find_people(ST.every_kth(frames, every), info.fps / every, source,
                                      pc.choose_params(params, every),
                                      None if progress is None else lambda n: progress(round(share * ((n - 1) * every + 1))))
@@ -626,10 +626,8 @@ class BlazePoseDetector:
                                   *((1, 1) if choose else (SEARCH_EVERY, COPY_SEARCH_EVERY)))
         try:
             if choose and isinstance(source, TasksPoseSource):
-                every = None if self.choose_every is None else pc.choose_stride(
-                    len(frames) if hasattr(frames, "__len__") else info.frame_count, self.choose_every)
                 people = choose_then_follow(frames, info, source, ranks, self.phases, progress, self.params,
-                                            self.quiet, every)
+                                            self.quiet, self.choose_every)
             elif ranks is not None and len(ranks) == 1:
                 people = [FollowedPerson(*follow_person(frames, info, source, blazepose_keypoints, ranks[0],
                                                         progress, self.params))]

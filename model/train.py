@@ -163,6 +163,13 @@ def _native_bf16() -> bool:
         return False
 
 
+def steps_per_epoch(library_frames: int, batch_size: int, processes: int = 1) -> int:
+    """Steps in one epoch: about one pass over the library's frames with `batch_size` clips of
+    the sampler's mean length per step on each of `processes`."""
+    mean_frames = sum(SamplerConfig().clip_frames) / 2
+    return max(1, math.ceil(library_frames / (batch_size * mean_frames * processes)))
+
+
 def compute_feature_stats(net: MotioNet, sampler: Sampler, batches: int = 24, batch_size: int = 32) -> None:
     """Standardisation statistics of the input features over simulated detector output."""
     from .preprocess import feature_missing_mask, make_features
@@ -237,9 +244,8 @@ class Trainer:
             self.net, multi_avg_fn=torch.optim.swa_utils.get_ema_multi_avg_fn(config.ema), use_buffers=True)
             if config.ema > 0 else None)
         self.opt_d = torch.optim.Adam(self.disc.parameters(), lr=config.disc_lr, betas=(0.5, 0.999))
-        mean_frames = sum(SamplerConfig().clip_frames) / 2
-        self.steps_per_epoch = config.steps_per_epoch or max(
-            1, math.ceil(self.library.num_frames / (config.batch_size * mean_frames * self.world)))
+        self.steps_per_epoch = config.steps_per_epoch or steps_per_epoch(self.library.num_frames, config.batch_size,
+                                                                         self.world)
         self.total_steps = self.steps_per_epoch * config.epochs
         self.step = 0
         self.clock = time.perf_counter  # replaceable, for tests of the time-driven schedule
