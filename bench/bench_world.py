@@ -8,10 +8,12 @@ Variants (all with the shipped MotioNet weights and the 2D fit):
 - virtual+gravity, gravity: with the gravity estimate, the network's contacts only;
 - gravity+contacts: what `motionet video` does now (no virtual camera for MotioNet, contacts
   also where a foot stays still on the floor, `postprocess.contacts`);
-- oracle gravity: the true world up (not available to users): the pose's own share of the error.
+- oracle gravity: the true world up (not available to users): the pose's own share of the error;
+- any variant with "net-contacts" in its name: the contact network (`model.contact_net`,
+  `--contacts`) in place of E_Q's contact head, e.g. gravity+net-contacts+contacts.
 
     python bench/bench_world.py --val ../shared/data/mocap/val --cache cache/mocap \\
-        [--gravity weights/gravity_default.pt] [--every N] [--max-clips N] [--noisy] --json bench/results/world.json
+        [--gravity weights/gravity_default.pt] [--contacts RUN/contacts.pt] [--every N] [--max-clips N] [--noisy] --json bench/results/world.json
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import time
 from pathlib import Path
 
 from common import _cpu_model as cpu_name  # noqa: E402  (also puts the repository on sys.path)
+from model.contact_net import load_contacts  # noqa: E402
 from model.gravity import load_gravity  # noqa: E402
 from model.inference import load_predictor  # noqa: E402
 from model.library import MotionLibrary, build_library  # noqa: E402
@@ -34,6 +37,7 @@ def main() -> None:
     ap.add_argument("--cache", default="cache/mocap")
     ap.add_argument("--weights", default=None)
     ap.add_argument("--gravity", default="weights/gravity_default.pt")
+    ap.add_argument("--contacts", default="weights/contacts_default.pt", help="contact network weights")
     ap.add_argument("--max-clips", type=int, default=0)
     ap.add_argument("--every", type=int, default=1, help="take every N-th clip (a spread subset)")
     ap.add_argument("--noisy", action="store_true", help="simulated detector noise instead of clean 2D")
@@ -46,14 +50,15 @@ def main() -> None:
         clips = clips[: a.max_clips]
     lib = MotionLibrary(clips=tuple(clips))
     results = {"cpu": cpu_name(), "clips": len(lib.clips), "frames": lib.num_frames, "clean": not a.noisy,
-               "gravity_weights": a.gravity, "variants": {}}
+               "gravity_weights": a.gravity, "contact_weights": a.contacts, "variants": {}}
     for name in a.variants.split(","):
         pred = load_predictor(Path(a.weights) if a.weights else None, gravity_weights=None)
         pred.gravity = load_gravity(Path(a.gravity)) if "gravity" in name else None
+        pred.contact_net = load_contacts(Path(a.contacts)) if "net-contacts" in name else None
         pred.rectify = name.startswith("virtual")
         t0 = time.perf_counter()
         m = evaluate_world(lib, pred, clean=not a.noisy, oracle_gravity=name == "oracle",
-                           motion_contacts=name.endswith("contacts") or name == "oracle")
+                           motion_contacts=name.endswith("+contacts") or name == "oracle")
         results["variants"][name] = {**m.to_dict(), "seconds": round(time.perf_counter() - t0, 1)}
         print(name, json.dumps(results["variants"][name]), flush=True)
     if a.json:

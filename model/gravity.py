@@ -8,7 +8,7 @@ straight at the performer* (`camera.rectify_to_subject`), predicts world up for 
 with a weight, and pools them into one unit vector for the clip. It is trained on the same
 mocap and random cameras as MotioNet, widened to what people film with (`camera.WIDE_CAMERAS`:
 pitch -20..60 degrees, roll +-15, the performer anywhere in the frame), see
-`model.gravity_train`. The cues it can use are the ones a person uses: how upright bodies
+`model.view_train`. The cues it can use are the ones a person uses: how upright bodies
 usually stand and walk, foreshortening of the legs and torso, and the ellipses that the
 shoulders, hips and feet trace as the performer turns and moves over the floor.
 
@@ -26,25 +26,14 @@ import torch
 from torch import nn
 
 from . import camera as C
-from .network import FeatureNorm, conv_block
-from .preprocess import DEFAULT_VERSION, NUM_FEATURES, feature_missing_mask, make_features
+from .view_net import ViewNet, ViewNetConfig, load_view_net, save_view_net
 
 DEFAULT_GRAVITY_WEIGHTS = Path(__file__).resolve().parent.parent / "weights" / "gravity_default.pt"
+GRAVITY_KIND = "motionet-gravity"
 
 
-@dataclass(frozen=True)
-class GravityConfig:
-    channels: int = 128
-    dilations: tuple[int, ...] = (1, 2, 4, 8)
-    features: int = DEFAULT_VERSION
-
-    def to_dict(self) -> dict:
-        return {"channels": self.channels, "dilations": list(self.dilations), "features": self.features}
-
-    @staticmethod
-    def from_dict(d: dict) -> "GravityConfig":
-        return GravityConfig(channels=int(d["channels"]), dilations=tuple(int(x) for x in d["dilations"]),
-                             features=int(d["features"]))
+# The gravity network's shape; the same as every view network's (`model.view_net`).
+GravityConfig = ViewNetConfig
 
 
 @dataclass(frozen=True)
@@ -76,24 +65,15 @@ class GravityEstimate:
         return d
 
 
-class GravityNet(nn.Module):
+class GravityNet(ViewNet):
     """Features `(B, F, T)` -> per-frame up `(B, T, 3)` (unit) and pooling weights `(B, T)`."""
 
-    def __init__(self, cfg: GravityConfig = GravityConfig()):
-        super().__init__()
-        self.config = cfg
-        n_in = NUM_FEATURES[cfg.features]
-        self.norm = FeatureNorm(n_in)
-        layers = [conv_block(n_in, cfg.channels, 1, 0.0)]
-        layers += [conv_block(cfg.channels, cfg.channels, 3, 0.0, dilation=d) for d in cfg.dilations]
-        self.body = nn.Sequential(*layers)
-        self.head = nn.Conv1d(cfg.channels, 4, 1)
+    def __init__(self, cfg: ViewNetConfig = ViewNetConfig()):
+        super().__init__(cfg, outputs=4)
 
     def forward(self, uv: torch.Tensor, confidence: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """uv `(B, T, 17, 2)` normalised coordinates of the virtual camera, confidence `(B, T, 17)`."""
-        v = self.config.features
-        x = self.norm(make_features(uv, confidence, v), feature_missing_mask(confidence, v))
-        out = self.head(self.body(x)).transpose(1, 2)  # (B, T, 4)
+        out = self.raw(uv, confidence)  # (B, T, 4)
         up = nn.functional.normalize(out[..., :3], dim=-1)
         seen = (confidence > 0).float().mean(dim=-1)  # frames with no person get no say
         weight = torch.softmax(out[..., 3] + torch.log(seen.clamp_min(1e-6)), dim=1)
@@ -129,26 +109,10 @@ def estimate_gravity(net: GravityNet, uv: np.ndarray, confidence: np.ndarray) ->
 
 
 def save_gravity(net: GravityNet, path: Path, metadata: dict | None = None) -> None:
-    """Write `{config, model, metadata}` atomically (torch.save of plain tensors and dicts)."""
-    from .atomic import atomic_path
-
-    with atomic_path(path) as tmp:
-        torch.save({"kind": "motionet-gravity", "config": net.config.to_dict(), "model": net.state_dict(),
-                    "metadata": metadata or {}}, tmp)
+    """Write the gravity network atomically (`view_net.save_view_net`)."""
+    save_view_net(net, path, GRAVITY_KIND, metadata)
 
 
 def load_gravity(path: Path = DEFAULT_GRAVITY_WEIGHTS) -> GravityNet:
     """Load a gravity network written by `save_gravity` (weights only; no code is unpickled)."""
-    from .errors import InputError
-
-    try:
-        obj = torch.load(path, map_location="cpu", weights_only=True)
-    except FileNotFoundError:
-        raise InputError("no such gravity weights file", path) from None
-    except Exception as exc:  # noqa: BLE001  a corrupt or foreign file
-        raise InputError(f"not a motionet gravity weights file ({type(exc).__name__})", path) from None
-    if not isinstance(obj, dict) or obj.get("kind") != "motionet-gravity":
-        raise InputError("not a motionet gravity weights file", path)
-    net = GravityNet(GravityConfig.from_dict(obj["config"]))
-    net.load_state_dict(obj["model"])
-    return net.eval()
+    return load_view_net(path, GRAVITY_KIND, GravityNet, "gravity weights")

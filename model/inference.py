@@ -31,6 +31,7 @@ from . import camera as C
 from . import checkpoint as CK
 from . import skeleton as S
 from .errors import InputError
+from .contact_net import DEFAULT_CONTACT_WEIGHTS, ContactNet, estimate_contacts, load_contacts
 from .gravity import DEFAULT_GRAVITY_WEIGHTS, GravityEstimate, GravityNet, estimate_gravity, load_gravity
 from .keypoints import Keypoints2D
 from .kinematics import expand_rotations
@@ -96,14 +97,18 @@ class Predictor:
 
     def __init__(self, net: MotioNet, source: str = "", metadata: dict | None = None,
                  backend: str | None = None, flip_average: bool = True,
-                 refine: RefineConfig | None = RefineConfig(), gravity: GravityNet | None = None):
+                 refine: RefineConfig | None = RefineConfig(), gravity: GravityNet | None = None,
+                 contact_net: ContactNet | None = None):
         """backend: "torch", "onnx" or "auto"; None reads $MOTIONET_BACKEND (default "torch").
         flip_average: also run the mirrored clip and average (see `predict_normalised`).
         refine: fit the outputs to the input 2D (`model.refine`); None = network outputs only.
         gravity: a `model.gravity` network; `predict` then estimates each clip's world up
-        (`last_gravity`), which world alignment uses when the feet give no floor."""
+        (`last_gravity`), which world alignment uses when the feet give no floor.
+        contact_net: a `model.contact_net` network; its contact probabilities then replace those
+        of E_Q's head."""
         self.net = net.eval()
         self.gravity = gravity
+        self.contact_net = contact_net
         # Run MotioNet in a virtual camera that looks at the performer (the gravity network
         # always does). Off by default: on the validation subjects with the widened cameras it
         # measured no gain in torso lean (19.4 against 19.2 degrees) and 2 mm more P-MPJPE
@@ -262,8 +267,11 @@ class Predictor:
         uv_m = uv_m * present_m[..., None]
         self.last_gravity = (estimate_gravity(self.gravity, uv_m, conf_m)
                              if self.gravity is not None and estimate_up else None)
+        view_contacts = None if self.contact_net is None else estimate_contacts(self.contact_net, uv_m, conf_m)
         uv_m, turn = C.rectify_to_subject(uv_m, conf_m) if self.rectify else (uv_m, np.eye(3))
         bones_u, quats, depth, contacts = self.predict_normalised(uv_m, conf_m, progress)
+        if view_contacts is not None:
+            contacts = view_contacts
 
         from .preprocess import fill_missing_root
 
@@ -288,10 +296,11 @@ class Predictor:
 
 
 def load_predictor(weights: Path | None = None, backend: str | None = None, refine: bool = True,
-                   gravity_weights: Path | None = None) -> Predictor:
+                   gravity_weights: Path | None = None, contact_weights: Path | None = None) -> Predictor:
     """Load shipped weights (default) or any motionet checkpoint/weights file; `backend` as
     for `Predictor`; refine=False: network outputs only (no `model.refine` fit).
-    gravity_weights: a `model.gravity` network (default: the shipped one, when installed)."""
+    gravity_weights, contact_weights: a `model.gravity` and a `model.contact_net` network
+    (default: the shipped ones, when installed)."""
     path = Path(weights) if weights is not None else DEFAULT_WEIGHTS
     if weights is None and not path.exists():
         raise InputError("the default weights are missing from this installation (weights/); pass --weights", path)
@@ -299,5 +308,7 @@ def load_predictor(weights: Path | None = None, backend: str | None = None, refi
     net = CK.network_from_dict(obj, path)
     g_path = DEFAULT_GRAVITY_WEIGHTS if gravity_weights is None else Path(gravity_weights)
     gravity = load_gravity(g_path) if (gravity_weights is not None or g_path.exists()) else None
+    c_path = DEFAULT_CONTACT_WEIGHTS if contact_weights is None else Path(contact_weights)
+    contact_net = load_contacts(c_path) if (contact_weights is not None or c_path.exists()) else None
     return Predictor(net, source=str(path), metadata=obj.get("metadata", {}), backend=backend,
-                     refine=RefineConfig() if refine else None, gravity=gravity)
+                     refine=RefineConfig() if refine else None, gravity=gravity, contact_net=contact_net)
