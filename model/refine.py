@@ -39,6 +39,14 @@ class RefineConfig:
     bone_prior: float = 0.0003  # on the squared log change of each bone's length
     depth_prior: float = 0.01  # on the squared per-frame log change of root depth
     smoothness: float = 1.0  # on frame-to-frame changes of the rotation and depth offsets
+    # The reprojection term is a mean over frames, so a 36-frame clip pulls the bone proportions
+    # as hard as a long one although its few poses say much less about them. Below this many
+    # frames the bone prior grows as short_clip_frames / T (the prior against the *sum* over
+    # frames, as a posterior would weigh it); 0: off, the default, because on 36-frame pieces of
+    # the training subjects it made the fit worse on average (MPJPE 59.2 mm off, 63.4 at 120,
+    # 72.0 at 360; bench/short_clip_fit.py): even a short clip's 2D says more about the
+    # proportions than E_S does.
+    short_clip_frames: int = 0
 
 
 @dataclass(frozen=True)
@@ -126,6 +134,7 @@ def _fit(p: _Problem, c: RefineConfig, fit_bones: bool, progress: Callable[[int]
     log_bones = torch.zeros(p.bones.shape[-1], requires_grad=fit_bones)
     params = [rot_offset, log_depth, log_depth_clip] + ([log_bones] if fit_bones else [])
     optimiser = _Adam(params, lr=c.learning_rate)
+    bone_prior = c.bone_prior * max(1.0, c.short_clip_frames / max(T, 1))
 
     def current():
         proportions = log_bones - log_bones.mean()  # geometric mean fixed: stature's scale kept
@@ -138,7 +147,7 @@ def _fit(p: _Problem, c: RefineConfig, fit_bones: bool, progress: Callable[[int]
         huber = torch.where(r < c.huber, 0.5 * r**2, c.huber * (r - 0.5 * c.huber))
         loss = (p.weight * huber).sum()
         loss = loss + c.rotation_prior * (rot_offset**2).sum(-1).mean()
-        loss = loss + c.bone_prior * (proportions**2).sum() + c.depth_prior * (log_depth**2).mean()
+        loss = loss + bone_prior * (proportions**2).sum() + c.depth_prior * (log_depth**2).mean()
         if T > 1:
             loss = loss + c.smoothness * ((rot_offset[1:] - rot_offset[:-1]) ** 2).sum(-1).mean()
             # Depth changes are ~10x smaller than angle changes per frame: weigh them up.

@@ -182,3 +182,52 @@ def test_evaluate_cli_reports_the_fit_and_it_lowers_the_error(tmp_path, capsys):
         fit, raw = reports["--refine"][kind], reports["--no-refine"][kind]
         assert fit["mpjpe_mm"] < raw["mpjpe_mm"]
         assert fit["contact_accuracy"] == raw["contact_accuracy"]  # contacts are the network's
+
+
+def test_short_clips_move_the_bone_proportions_less():
+    """short_clip_frames = N makes the bone prior N / T times stronger on a T-frame clip (T < N):
+    a 30-frame clip's proportions move less than without it, and a clip of N frames or more is
+    fitted exactly as before."""
+    def proportion_change(t, config):
+        bones, quats, depth = _perturb(t)
+        fitted = _refine(t, bones, quats, depth, config=config).bones
+        change = np.log(fitted / bones)
+        return float(np.abs(change - change.mean()).mean())
+
+    short = _truth(frames=30)
+    plain = proportion_change(short, R.RefineConfig(iterations=60))
+    held = proportion_change(short, R.RefineConfig(iterations=60, short_clip_frames=300))
+    assert 0.0 < held < 0.7 * plain
+    long = _truth(frames=60)
+    bones, quats, depth = _perturb(long)
+    a = _refine(long, bones, quats, depth, config=R.RefineConfig(iterations=30))
+    b = _refine(long, bones, quats, depth, config=R.RefineConfig(iterations=30, short_clip_frames=60))
+    np.testing.assert_array_equal(a.bones, b.bones)
+    np.testing.assert_array_equal(a.quats, b.quats)
+
+
+def test_short_clip_bench_cuts_seeded_non_overlapping_pieces_of_the_chosen_subjects():
+    import dataclasses
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    from model.library import MotionLibrary
+
+    bench = Path(__file__).resolve().parents[1] / "bench"
+    sys.path.insert(0, str(bench))
+    spec = importlib.util.spec_from_file_location("short_clip_fit", bench / "short_clip_fit.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    walks = walking_library(clips=3, frames=100, seed=0).clips
+    lib = MotionLibrary(tuple(dataclasses.replace(c, subject=s) for c, s in zip(walks, ("02", "bk", "07"))))
+    part = module.segments(lib, ["02", "bk"], 36, count=5, seed=0)
+    again = module.segments(lib, ["02", "bk"], 36, count=5, seed=0)
+    assert [c.name for c in part.clips] == [c.name for c in again.clips]
+    assert len(part.clips) == 4  # two whole 36-frame pieces in each 100-frame clip of 02 and bk
+    for piece in part.clips:
+        name, start = piece.name.split("@")
+        source = next(c for c in lib.clips if c.name == name)
+        assert source.subject in ("02", "bk") and piece.num_frames == 36
+        np.testing.assert_array_equal(piece.rotations, source.rotations[int(start):int(start) + 36])
+        np.testing.assert_array_equal(piece.contacts, source.contacts[int(start):int(start) + 36])
