@@ -13,7 +13,8 @@ Variants (all with the shipped MotioNet weights and the 2D fit):
   `--contacts`) in place of E_Q's contact head, e.g. gravity+net-contacts+contacts.
 
     python bench/bench_world.py --val ../shared/data/mocap/val --cache cache/mocap \\
-        [--gravity weights/gravity_default.pt] [--contacts RUN/contacts.pt] [--every N] [--max-clips N] [--noisy] --json bench/results/world.json
+        [--gravity weights/gravity_default.pt] [--contacts RUN/contacts.pt] [--subjects S ...]
+        [--contact-thresholds 0.5,0.3] [--every N] [--max-clips N] [--noisy] --json bench/results/world.json
 """
 
 from __future__ import annotations
@@ -39,26 +40,32 @@ def main() -> None:
     ap.add_argument("--gravity", default="weights/gravity_default.pt")
     ap.add_argument("--contacts", default="weights/contacts_default.pt", help="contact network weights")
     ap.add_argument("--max-clips", type=int, default=0)
+    ap.add_argument("--subjects", nargs="*", default=None, help="only these subjects' clips (e.g. of the training split)")
+    ap.add_argument("--contact-thresholds", default="0.5",
+                    help="comma-separated contact thresholds (`Predictor.contact_threshold`), each variant run at each")
     ap.add_argument("--every", type=int, default=1, help="take every N-th clip (a spread subset)")
     ap.add_argument("--noisy", action="store_true", help="simulated detector noise instead of clean 2D")
     ap.add_argument("--variants", default="before,gravity,gravity+contacts,oracle")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     lib = build_library([Path(a.val)], cache_dir=Path(a.cache) if a.cache else None)
-    clips = lib.clips[:: a.every]
+    clips = [c for c in lib.clips if a.subjects is None or c.subject in a.subjects][:: a.every]
     if a.max_clips:
         clips = clips[: a.max_clips]
     lib = MotionLibrary(clips=tuple(clips))
     results = {"cpu": cpu_name(), "clips": len(lib.clips), "frames": lib.num_frames, "clean": not a.noisy,
                "gravity_weights": a.gravity, "contact_weights": a.contacts, "variants": {}}
-    for name in a.variants.split(","):
+    runs = [(v, float(t)) for v in a.variants.split(",") for t in a.contact_thresholds.split(",")]
+    for variant, threshold in runs:
+        name = variant if threshold == 0.5 else f"{variant}@{threshold:g}"
         pred = load_predictor(Path(a.weights) if a.weights else None, gravity_weights=None)
-        pred.gravity = load_gravity(Path(a.gravity)) if "gravity" in name else None
-        pred.contact_net = load_contacts(Path(a.contacts)) if "net-contacts" in name else None
-        pred.rectify = name.startswith("virtual")
+        pred.contact_threshold = threshold
+        pred.gravity = load_gravity(Path(a.gravity)) if "gravity" in variant else None
+        pred.contact_net = load_contacts(Path(a.contacts)) if "net-contacts" in variant else None
+        pred.rectify = variant.startswith("virtual")
         t0 = time.perf_counter()
-        m = evaluate_world(lib, pred, clean=not a.noisy, oracle_gravity=name == "oracle",
-                           motion_contacts=name.endswith("+contacts") or name == "oracle")
+        m = evaluate_world(lib, pred, clean=not a.noisy, oracle_gravity=variant == "oracle",
+                           motion_contacts=variant.endswith("+contacts") or variant == "oracle")
         results["variants"][name] = {**m.to_dict(), "seconds": round(time.perf_counter() - t0, 1)}
         print(name, json.dumps(results["variants"][name]), flush=True)
     if a.json:

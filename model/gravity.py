@@ -66,7 +66,8 @@ class GravityEstimate:
 
 
 class GravityNet(ViewNet):
-    """Features `(B, F, T)` -> per-frame up `(B, T, 3)` (unit) and pooling weights `(B, T)`."""
+    """uv `(B, T, 17, 2)` of the virtual camera, confidence `(B, T, 17)` -> per-frame up
+    `(B, T, 3)` (unit) and pooling weights `(B, T)` (sum 1 over frames)."""
 
     def __init__(self, cfg: ViewNetConfig = ViewNetConfig()):
         super().__init__(cfg, outputs=4)

@@ -87,6 +87,22 @@ def average_with_mirrored(direct: tuple, mirrored: tuple) -> tuple:
     return (0.5 * (bones_a + bones_b), quats, 0.5 * (depth_a + depth_b), 0.5 * (contacts_a + contacts_b[:, ::-1]))
 
 
+DEFAULT_CONTACT_THRESHOLD = 0.5
+
+
+def shift_contact_threshold(p: np.ndarray, threshold: float) -> np.ndarray:
+    """Contact probabilities `(T, 2)` shifted in logit space so that `threshold` maps to 0.5:
+    sigmoid(logit(p) - logit(threshold)), the correction for a different share of contacts
+    than the training clips had (a prior shift). Order is kept; 0.5 returns `p` unchanged."""
+    if threshold == 0.5:
+        return p
+    if not 0.0 < threshold < 1.0:
+        raise ValueError(f"contact threshold must lie strictly between 0 and 1, got {threshold}")
+    q = np.clip(p, 1e-7, 1 - 1e-7)
+    shift = np.log(threshold / (1 - threshold))
+    return 1.0 / (1.0 + np.exp(-(np.log(q / (1 - q)) - shift)))
+
+
 def _window_starts(frames: int) -> list[int]:
     """First frame of each E_Q window (at least one window, even for an empty clip)."""
     return list(range(0, frames, WINDOW)) or [0]
@@ -109,6 +125,9 @@ class Predictor:
         self.net = net.eval()
         self.gravity = gravity
         self.contact_net = contact_net
+        # The probability that counts as a contact; every later step reads p > 0.5, so the
+        # probabilities are shifted in logit space to put this value at 0.5 (0.5: as trained).
+        self.contact_threshold = DEFAULT_CONTACT_THRESHOLD
         # Run MotioNet in a virtual camera that looks at the performer (the gravity network
         # always does). Off by default: on the validation subjects with the widened cameras it
         # measured no gain in torso lean (19.4 against 19.2 degrees) and 2 mm more P-MPJPE
@@ -272,6 +291,7 @@ class Predictor:
         bones_u, quats, depth, contacts = self.predict_normalised(uv_m, conf_m, progress)
         if view_contacts is not None:
             contacts = view_contacts
+        contacts = shift_contact_threshold(contacts, self.contact_threshold)
 
         from .preprocess import fill_missing_root
 

@@ -124,3 +124,18 @@ def test_f1_of_the_scorer_is_the_hand_computed_one():
     pred = np.array([True, True, False, False, True])
     truth = np.array([True, False, False, True, True])
     assert f1(pred, truth) == pytest.approx(2 * 2 / (3 + 3))
+
+
+def test_the_contact_threshold_shift_puts_the_threshold_at_one_half():
+    from model.inference import shift_contact_threshold
+
+    p = np.array([[0.05, 0.2], [0.3, 0.5], [0.7, 0.95]])
+    np.testing.assert_array_equal(shift_contact_threshold(p, 0.5), p)
+    shifted = shift_contact_threshold(p, 0.3)
+    assert shifted[1, 0] == pytest.approx(0.5)
+    assert np.all(np.diff(shifted.ravel()[np.argsort(p.ravel())]) > 0)  # order kept
+    assert np.array_equal(shifted > 0.5, p > 0.3 + 1e-12)
+    # by hand: logit(0.7) - logit(0.3) = 2 ln(7/3)
+    assert shifted[2, 0] == pytest.approx(1 / (1 + np.exp(-2 * np.log(7 / 3))))
+    with pytest.raises(ValueError, match="strictly between 0 and 1"):
+        shift_contact_threshold(p, 1.0)
