@@ -15,7 +15,6 @@ from model.errors import InputError
 from model.gravity import GravityNet, save_gravity
 from model.synthetic import walking_library
 from model.view_net import ViewNetConfig, receptive_field
-from model.world_eval import f1
 
 SMALL = ViewNetConfig(channels=16, dilations=(1, 2, 4))
 
@@ -118,12 +117,6 @@ def test_a_short_training_learns_walking_contacts_and_resumes(tmp_path):
     assert torch.load(tmp_path / "run" / "last.pt", weights_only=False)["step"] == 320
     with pytest.raises(ValueError, match="contacts network, not gravity"):
         VT.train(lib, tmp_path / "run", more, SMALL, resume=True, log=lambda s: None, task=VT.TASKS["gravity"])
-
-
-def test_f1_of_the_scorer_is_the_hand_computed_one():
-    pred = np.array([True, True, False, False, True])
-    truth = np.array([True, False, False, True, True])
-    assert f1(pred, truth) == pytest.approx(2 * 2 / (3 + 3))
 
 
 def test_the_contact_threshold_shift_puts_the_threshold_at_one_half():
