@@ -44,7 +44,7 @@ from torch import nn  # noqa: E402
 
 from model import skeleton as S  # noqa: E402
 from model.network import FeatureNorm, conv_block  # noqa: E402
-from model.preprocess import NUM_FEATURES, feature_missing_mask, make_features  # noqa: E402
+from model.preprocess import NUM_FEATURES, feature_missing_mask, make_features, with_mirror_image  # noqa: E402
 
 SHARED_MOCAP = common.REPO.parent / "shared" / "data" / "mocap"
 
@@ -98,11 +98,10 @@ class LifterPredictor:
 
     @torch.no_grad()
     def predict_positions(self, uv: np.ndarray, confidence: np.ndarray) -> np.ndarray:
-        mirror = list(S.MIRROR)
-        uv_t = torch.tensor(np.stack([uv, uv[:, mirror] * np.array([-1.0, 1.0])]), dtype=torch.float32)
-        conf_t = torch.tensor(np.stack([confidence, confidence[:, mirror]]), dtype=torch.float32)
-        out = self.net(uv_t, conf_t).numpy().astype(np.float64)
-        back = out[1][:, mirror] * np.array([-1.0, 1.0, 1.0])
+        both_uv, both_conf = with_mirror_image(uv, confidence)
+        out = self.net(torch.tensor(both_uv, dtype=torch.float32),
+                       torch.tensor(both_conf, dtype=torch.float32)).numpy().astype(np.float64)
+        back = out[1][:, list(S.MIRROR)] * np.array([-1.0, 1.0, 1.0])
         return 0.5 * (out[0] + back)
 
 

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from . import camera as C
-from . import skeleton as S
+from .preprocess import with_mirror_image
 from .view_net import ViewNet, ViewNetConfig, load_view_net, save_view_net
 
 DEFAULT_CONTACT_WEIGHTS = Path(__file__).resolve().parent.parent / "weights" / "contacts_default.pt"
@@ -44,10 +44,9 @@ def estimate_contacts(net: ContactNet, uv: np.ndarray, confidence: np.ndarray) -
     0 = missing. Averaged with the mirrored clip's (feet swapped back), as MotioNet's are."""
     uv_v, _ = C.rectify_to_subject(uv, confidence)
     net.eval()
-    mirror = list(S.MIRROR)  # u -> -u with left and right swapped: the same clip in a mirror
-    both_uv = np.stack([uv_v, uv_v[:, mirror] * np.array([-1.0, 1.0])]).astype(np.float32)
-    both_conf = np.stack([confidence, confidence[:, mirror]]).astype(np.float32)
-    p = torch.sigmoid(net(torch.from_numpy(both_uv), torch.from_numpy(both_conf))).numpy().astype(np.float64)
+    both_uv, both_conf = with_mirror_image(uv_v, confidence)
+    p = torch.sigmoid(net(torch.tensor(both_uv, dtype=torch.float32),
+                          torch.tensor(both_conf, dtype=torch.float32))).numpy().astype(np.float64)
     return 0.5 * (p[0] + p[1][:, ::-1])
 
 

@@ -33,6 +33,7 @@ from . import skeleton as S
 from .errors import InputError
 from .contact_net import DEFAULT_CONTACT_WEIGHTS, ContactNet, estimate_contacts, load_contacts
 from .gravity import DEFAULT_GRAVITY_WEIGHTS, GravityEstimate, GravityNet, estimate_gravity, load_gravity
+from .preprocess import with_mirror_image
 from .keypoints import Keypoints2D
 from .kinematics import expand_rotations
 from .library import MODEL_FPS
@@ -184,9 +185,7 @@ class Predictor:
         if not self.flip_average:
             outputs = tuple(a[0] for a in self._predict_batch(uv[None], confidence[None], net_progress))
         else:  # one batch of two clips: the direct one and its mirror image
-            mirrored_uv = uv[:, list(S.MIRROR)] * np.array([-1.0, 1.0])
-            out = self._predict_batch(np.stack([uv, mirrored_uv]),
-                                      np.stack([confidence, confidence[:, list(S.MIRROR)]]), net_progress)
+            out = self._predict_batch(*with_mirror_image(uv, confidence), net_progress)
             outputs = average_with_mirrored(tuple(a[0] for a in out), tuple(a[1] for a in out))
         self.last_refinement = None
         if not fit:

@@ -14,6 +14,7 @@ Version 1 (51 features, no scale normalisation) is kept so older checkpoints sti
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from . import skeleton as S
@@ -75,3 +76,12 @@ def feature_missing_mask(confidence: torch.Tensor, version: int = DEFAULT_VERSIO
     extra = NUM_FEATURES[version] - coords.shape[-1]
     rest = torch.zeros(B, T, extra, dtype=torch.bool, device=confidence.device)
     return torch.cat([coords, rest], dim=-1).transpose(1, 2)
+
+
+def with_mirror_image(uv: np.ndarray, confidence: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A clip's 2D and its mirror image as a batch of two, for test-time flip averaging:
+    uv `(T, 17, 2)`, confidence `(T, 17)` -> `(2, T, 17, 2)`, `(2, T, 17)`; the mirror has
+    u -> -u and left and right joints swapped (`skeleton.MIRROR`)."""
+    mirror = list(S.MIRROR)
+    return (np.stack([uv, uv[:, mirror] * np.array([-1.0, 1.0])]),
+            np.stack([confidence, confidence[:, mirror]]))
