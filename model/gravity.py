@@ -26,6 +26,7 @@ import torch
 from torch import nn
 
 from . import camera as C
+from .preprocess import with_mirror_image
 from .view_net import ViewNet, ViewNetConfig, load_view_net, save_view_net
 
 DEFAULT_GRAVITY_WEIGHTS = Path(__file__).resolve().parent.parent / "weights" / "gravity_default.pt"
@@ -95,16 +96,27 @@ def angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 @torch.no_grad()
-def estimate_gravity(net: GravityNet, uv: np.ndarray, confidence: np.ndarray) -> GravityEstimate:
+def estimate_gravity(net: GravityNet, uv: np.ndarray, confidence: np.ndarray, flip: bool = True) -> GravityEstimate:
     """World up in the real camera frame for one clip: uv `(T, 17, 2)` normalised image
     coordinates (of the real camera, at any frame rate the net was trained near: 30 fps),
-    confidence `(T, 17)`, 0 = missing."""
+    confidence `(T, 17)`, 0 = missing.
+
+    flip: also read the clip's mirror image (`preprocess.with_mirror_image`) and average the two
+    estimates, the mirror's with its X turned back (a mirrored view has the same pitch and the
+    opposite roll). The network was trained on mirrored clips too, so the two readings differ
+    only by its own noise, which the average halves in part (as MotioNet's flip averaging)."""
     uv_v, turn = C.rectify_to_subject(uv, confidence)
     net.eval()
-    up_t, w_t = net(torch.tensor(uv_v[None], dtype=torch.float32), torch.tensor(confidence[None], dtype=torch.float32))
-    pooled = pool(up_t, w_t)[0].numpy().astype(np.float64)
-    per_frame = up_t[0].numpy().astype(np.float64)
-    weight = w_t[0].numpy().astype(np.float64)
+    views_uv, views_conf = with_mirror_image(uv_v, confidence) if flip else (uv_v[None], confidence[None])
+    up_t, w_t = net(torch.tensor(views_uv, dtype=torch.float32), torch.tensor(views_conf, dtype=torch.float32))
+    up_t, w_t = up_t.numpy().astype(np.float64), w_t.numpy().astype(np.float64)
+    if flip:
+        up_t[1, :, 0] *= -1.0
+    weight = w_t.mean(axis=0)  # (T,), sums to 1
+    per_frame = up_t.mean(axis=0)
+    per_frame /= np.linalg.norm(per_frame, axis=-1, keepdims=True)
+    pooled = np.sum(w_t[..., None] * up_t, axis=(0, 1))
+    pooled /= np.linalg.norm(pooled)
     spread = float(np.sqrt(np.sum(weight * angle_deg(per_frame, pooled[None]) ** 2)))
     return GravityEstimate.from_up(turn @ pooled, spread)
 

@@ -82,7 +82,7 @@ def fit_feature_statistics(net: ViewNet, sampler: Sampler, batches: int = 8, bat
 
 @torch.no_grad()
 def score_gravity(net: GravityNet, library: MotionLibrary, cameras: C.CameraRanges = C.WIDE_CAMERAS,
-          seed: int = 2020, clean: bool = False) -> dict:
+          seed: int = 2020, clean: bool = False, flip: bool = True) -> dict:
     """Gravity error over every clip of `library`, each seen once by a seeded random camera:
     median and mean angle (degrees) between estimated and true up, and pitch and roll errors."""
     from .gravity import estimate_gravity
@@ -91,7 +91,7 @@ def score_gravity(net: GravityNet, library: MotionLibrary, cameras: C.CameraRang
     angles, pitch_err, roll_err = [], [], []
     for clip in library.clips:
         batch = sampler.sample_clip(clip, clean=clean)
-        est = estimate_gravity(net, batch.uv[0].numpy(), batch.confidence[0].numpy())
+        est = estimate_gravity(net, batch.uv[0].numpy(), batch.confidence[0].numpy(), flip=flip)
         true = batch.up[0].numpy().astype(np.float64)
         p, r = C.pitch_roll_deg(true)
         angles.append(float(angle_deg(est.up, true)))

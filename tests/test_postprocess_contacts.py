@@ -10,7 +10,8 @@ from model import quaternion as Q
 from model import skeleton as S
 from model.motion import Motion
 from model.postprocess import standing_ankle_height
-from model.postprocess.contacts import HEIGHT_TOLERANCE_M, add_motion_contacts, still_and_down
+from model.postprocess.contacts import (ABOVE_TOLERANCE_M, BELOW_TOLERANCE_M, SPEED_TOLERANCE_MPS,
+                                        add_motion_contacts, speed_window_frames, still_and_down)
 from model.postprocess.foot_ik import foot_ik
 
 BONES = np.array([0.11, 0.44, 0.41, 0.12, 0.26, 0.11, 0.17, 0.16, 0.29, 0.25])
@@ -39,7 +40,7 @@ def test_the_planted_foot_of_a_one_leg_stance_is_found():
 
 
 def test_a_jump_adds_no_contact_and_network_contacts_are_kept():
-    jump = one_leg_stance(lift=2.5 * HEIGHT_TOLERANCE_M)
+    jump = one_leg_stance(lift=2.5 * ABOVE_TOLERANCE_M)
     said = np.zeros((jump.num_frames, 2))
     said[:10, R] = 0.9
     out, report = add_motion_contacts(jump.with_(contacts=said), standing_ankle_height(BONES))
@@ -50,9 +51,28 @@ def test_a_jump_adds_no_contact_and_network_contacts_are_kept():
 def test_a_sliding_foot_is_not_down():
     motion = one_leg_stance()
     slide = motion.root_positions.copy()
-    slide[:, 0] += np.arange(motion.num_frames) * 0.02  # 0.6 m/s, five times the labels' limit
+    slide[:, 0] += np.arange(motion.num_frames) * 2.0 * SPEED_TOLERANCE_MPS / 30.0  # twice the limit
     moving = motion.with_(root_positions=slide)
     assert not still_and_down(moving.positions(), 30.0, standing_ankle_height(BONES))[:, L].any()
+    creep = motion.root_positions.copy()
+    creep[:, 0] += np.arange(motion.num_frames) * 0.5 * SPEED_TOLERANCE_MPS / 30.0  # half the limit
+    assert still_and_down(motion.with_(root_positions=creep).positions(), 30.0, standing_ankle_height(BONES))[:, L].all()
+
+
+def test_the_height_band_is_below_and_above_the_standing_level():
+    """Sunk up to `BELOW_TOLERANCE_M` is down (the floor level is an estimate); raised by more
+    than `ABOVE_TOLERANCE_M` is not."""
+    ground = standing_ankle_height(BONES)
+    for lift, down in ((-0.9 * BELOW_TOLERANCE_M, True), (-1.1 * BELOW_TOLERANCE_M, False),
+                       (0.9 * ABOVE_TOLERANCE_M, True), (1.1 * ABOVE_TOLERANCE_M, False)):
+        planted = still_and_down(one_leg_stance(lift=lift).positions(), 30.0, ground)[:, L]
+        assert (planted.all() if down else not planted.any()), lift
+
+
+def test_the_speed_window_is_a_third_of_a_second():
+    assert speed_window_frames(30.0) == 9
+    assert speed_window_frames(120.0) == 37
+    assert speed_window_frames(5.0) == 3  # never shorter than three frames
 
 
 def test_foot_ik_pins_the_found_foot():

@@ -59,7 +59,7 @@ def wide_batch():
 
 
 def test_the_truth_scores_zero(wide_batch):
-    parts = [clip_world_metrics(wide_batch, TruthPredictor(wide_batch), foot_ik=False)]
+    parts = [clip_world_metrics(wide_batch, TruthPredictor(wide_batch), foot_ik=False, motion_contacts=False)]
     m = combine(parts)
     # Walking straight, the contacts lie along a line that sets part of world up; the mocap
     # labels admit ankles up to 20 mm off the ground, so that line is level only to ~0.05 deg.
@@ -68,6 +68,15 @@ def test_the_truth_scores_zero(wide_batch):
     assert m.contact_f1_right == 1.0 and m.contact_f1_left == 1.0
     assert m.floor_error_mm < 5.0
     assert sum(m.up_from.values()) == 1
+
+
+def test_motion_contacts_cost_little_on_a_perfect_motion(wide_batch):
+    """The motion rule's tolerances are set for the network's noisy ankles, so on the true
+    motion they add contacts around heel strike and toe off, but keep every true one."""
+    part = clip_world_metrics(wide_batch, TruthPredictor(wide_batch), foot_ik=False)
+    m = combine([part])
+    assert 0.85 < m.contact_f1_right < 1.0 and 0.85 < m.contact_f1_left < 1.0
+    assert part["said"][part["truth"]].all()
 
 
 def test_a_wrong_gravity_shows_as_lean_and_up_error(wide_batch):

@@ -5,9 +5,18 @@ feet that the motion itself shows: a foot that stays at floor level and does not
 one-legged stance, a long stand, a slow weight shift. Once the motion is in the world frame
 (gravity known, floor at Y = 0) the mocap labels' own rule can be applied to the output: a foot
 is down when its ankle is near its standing height and it is still (`model.mocap.features.
-foot_contacts`, the rule training labels come from). The output's joints are noisier than mocap,
-so the thresholds here are twice the labels' (chosen so, not tuned on any data); a contact is
-kept where either the head or the rule says so.
+foot_contacts`, the rule training labels come from), with tolerances for the output's noise;
+a contact is kept where either the head or the rule says so.
+
+The output's ankles are much noisier than mocap: where the mocap foot is planted, the predicted
+ankle's speed has a median of 0.14 m/s (clean 2D) to 0.21 m/s (detector noise) and a 90th
+percentile of 0.45-0.6 m/s, against the labels' limit of 0.12 m/s. So the speed is averaged
+over 0.3 s and may reach 0.5 m/s (a swinging foot moves at 2-4 m/s), and an ankle counts as
+down from 80 mm below its standing height (the floor's level is an estimate, and a foot below
+it is not in the air) to 40 mm above it. These four numbers were chosen on training subjects
+only (CMU 02 and HDM05 bk, every third clip, the widened cameras, clean and noisy 2D: contact
+F1 0.889 / 0.908 -> 0.904 / 0.914 clean and 0.884 / 0.894 -> 0.908 / 0.911 noisy, with a broad
+optimum), never on the validation subjects.
 """
 
 from __future__ import annotations
@@ -21,8 +30,10 @@ from .. import skeleton as S
 from ..mocap.features import CONTACT_HEIGHT_M, CONTACT_SPEED_MPS, contact_window_frames
 from ..motion import Motion
 
-HEIGHT_TOLERANCE_M = 2.0 * CONTACT_HEIGHT_M
-SPEED_TOLERANCE_MPS = 2.0 * CONTACT_SPEED_MPS
+ABOVE_TOLERANCE_M = 2.0 * CONTACT_HEIGHT_M  # 40 mm above the standing ankle height
+BELOW_TOLERANCE_M = 4.0 * CONTACT_HEIGHT_M  # 80 mm below it
+SPEED_TOLERANCE_MPS = 0.5
+SPEED_WINDOW_S = 0.3
 
 
 @dataclass(frozen=True)
@@ -33,18 +44,27 @@ class ContactReport:
     added_from_motion: int
 
 
+def speed_window_frames(fps: float) -> int:
+    """Odd window (frames) closest to `SPEED_WINDOW_S` at `fps`, at least the labels' own
+    (`contact_window_frames`) and 3: 9 at 30 fps, 37 at 120."""
+    half = int(np.floor((SPEED_WINDOW_S * fps - 1.0) / 2.0 + 0.5))
+    return max(2 * max(half, 0) + 1, contact_window_frames(fps), 3)
+
+
 def still_and_down(positions: np.ndarray, fps: float, ground_ankle_y: float,
-                   height_tol: float = HEIGHT_TOLERANCE_M, speed_tol: float = SPEED_TOLERANCE_MPS) -> np.ndarray:
-    """`(T, 2)` bool: the (right, left) ankle of world positions `(T, 17, 3)` metres is within
-    `height_tol` of `ground_ankle_y` (its height when standing) and its speed, averaged over the
-    labels' window, is below `speed_tol` m/s."""
+                   above_tol: float = ABOVE_TOLERANCE_M, below_tol: float = BELOW_TOLERANCE_M,
+                   speed_tol: float = SPEED_TOLERANCE_MPS) -> np.ndarray:
+    """`(T, 2)` bool: the (right, left) ankle of world positions `(T, 17, 3)` metres lies between
+    `below_tol` below and `above_tol` above `ground_ankle_y` (its height when standing), and its
+    speed, averaged over `speed_window_frames(fps)`, is below `speed_tol` m/s."""
     feet = positions[:, list(S.FEET)]
     T = feet.shape[0]
-    near = np.abs(feet[..., 1] - ground_ankle_y) < height_tol
+    rise = feet[..., 1] - ground_ankle_y
+    near = (rise > -below_tol) & (rise < above_tol)
     if T < 2:
         return near
     speed = np.linalg.norm(np.gradient(feet, 1.0 / fps, axis=0), axis=-1)
-    window = max(contact_window_frames(fps), 3)  # at 30 fps the labels' window is one frame
+    window = speed_window_frames(fps)
     return near & (uniform_filter1d(speed, size=window, axis=0, mode="nearest") < speed_tol)
 
 
