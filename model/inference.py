@@ -39,7 +39,7 @@ from .kinematics import expand_rotations
 from .library import MODEL_FPS
 from .motion import Motion, transform_motion
 from .quaternion import np_qcontinuous
-from .network import MotioNet, receptive_field
+from .network import MotioNet, fold_batch_norm, receptive_field
 from .refine import RefineConfig, RefinedMotion, refine_to_keypoints
 
 DEFAULT_HEIGHT_M = 1.75
@@ -324,7 +324,7 @@ def load_predictor(weights: Path | None = None, backend: str | None = None, refi
     if weights is None and not path.exists():
         raise InputError("the default weights are missing from this installation (weights/); pass --weights", path)
     obj = CK.load_dict(path)
-    net = CK.network_from_dict(obj, path)
+    net = fold_batch_norm(CK.network_from_dict(obj, path).eval())
     g_path = DEFAULT_GRAVITY_WEIGHTS if gravity_weights is None else Path(gravity_weights)
     gravity = load_gravity(g_path) if (gravity_weights is not None or g_path.exists()) else None
     c_path = DEFAULT_CONTACT_WEIGHTS if contact_weights is None else Path(contact_weights)

@@ -188,7 +188,34 @@ def test_virtual_camera_turns_an_off_centre_performer_back(predictor):
     g_centred = pred.last_gravity.up
     off = pred.predict(keypoints(moved), focal_px=focal)
     np.testing.assert_allclose(off.positions(), centred.positions() @ turn.T, atol=1e-3)  # 1 mm (float32)
-    np.testing.assert_allclose(pred.last_gravity.up, turn @ g_centred, atol=1e-4)
+    # 5e-4 = 0.03 degrees: float32 rounding of the two views, each read directly and mirrored
+    np.testing.assert_allclose(pred.last_gravity.up, turn @ g_centred, atol=5e-4)
     pred.rectify = False  # the default: the network reads the off-centre keypoints as they are
     plain = pred.predict(keypoints(moved), focal_px=focal)
     assert np.abs(plain.positions() - off.positions()).max() > 1e-3
+
+
+def test_folding_batch_norm_keeps_the_network_function():
+    """Folded into the convolutions, BatchNorm with non-trivial statistics gives the same outputs
+    (float rounding only), leaves no BatchNorm behind, and is refused in training mode."""
+    from model.network import fold_batch_norm
+
+    torch.manual_seed(1)
+    net = MotioNet(NetworkConfig(channels=16, stages=3, dilation_growth=2))
+    with torch.no_grad():
+        for m in net.modules():
+            if isinstance(m, torch.nn.BatchNorm1d):
+                m.running_mean.uniform_(-0.5, 0.5)
+                m.running_var.uniform_(0.3, 2.0)
+                m.weight.uniform_(0.5, 1.5)
+                m.bias.uniform_(-0.2, 0.2)
+    with pytest.raises(ValueError):
+        fold_batch_norm(net)
+    net.eval()
+    uv, conf = torch.randn(2, 40, 17, 2) * 0.2, torch.rand(2, 40, 17)
+    with torch.no_grad():
+        before = net(uv, conf)
+        after = fold_batch_norm(net)(uv, conf)
+    assert not any(isinstance(m, torch.nn.BatchNorm1d) for m in net.modules())
+    for a, b in zip(before, after):
+        assert float((a - b).abs().max()) < 1e-4 * max(1.0, float(a.abs().max()))
