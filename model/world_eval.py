@@ -16,6 +16,7 @@ Metrics (frame-weighted over clips unless said otherwise):
   pitch_error_deg / roll_error_deg: the gravity estimate's errors (per clip, median);
 - contact_f1_right / contact_f1_left: F1 of the output's foot contacts (p > 0.5) against the
   mocap labels (F1, not accuracy: a head that always says "contact" scores well on accuracy);
+  contact_precision / contact_recall: both feet pooled, to tell false alarms from misses;
 - floor_error_mm: mean |predicted - true| ankle height above the floor over the frames where
   the mocap foot is in contact (a floating or sinking foot scores its height);
 - pmpjpe_mm: per-frame Procrustes error of the same run, for reference.
@@ -54,6 +55,8 @@ class WorldMetrics:
     roll_error_median_deg: float
     contact_f1_right: float
     contact_f1_left: float
+    contact_precision: float  # both feet; NaN when the output claims no contact
+    contact_recall: float  # both feet; NaN when the labels have none
     floor_error_mm: float
     up_from: dict  # how often each kind of evidence set world up: {"plane": n, "gravity": n, ...}
 
@@ -81,6 +84,12 @@ def f1(pred: np.ndarray, truth: np.ndarray) -> float:
     tp = float(np.sum(pred & truth))
     denom = float(np.sum(pred) + np.sum(truth))
     return float("nan") if denom == 0 else 2.0 * tp / denom
+
+
+def _share(part: np.ndarray, whole: np.ndarray) -> float:
+    """`part.sum() / whole.sum()` of boolean arrays; NaN when `whole` has no positive."""
+    n = float(np.sum(whole))
+    return float("nan") if n == 0 else float(np.sum(part)) / n
 
 
 def _true_world(batch: Batch) -> tuple[np.ndarray, np.ndarray]:
@@ -184,6 +193,8 @@ def combine(parts: list[dict]) -> WorldMetrics:
         roll_error_median_deg=float(np.median([p["roll"] for p in parts])),
         contact_f1_right=f1(said[:, 0], truth[:, 0]),
         contact_f1_left=f1(said[:, 1], truth[:, 1]),
+        contact_precision=_share(said & truth, said),
+        contact_recall=_share(said & truth, truth),
         floor_error_mm=float(floor.mean()) if floor.size else float("nan"),
         up_from=methods,
     )

@@ -66,6 +66,7 @@ def test_the_truth_scores_zero(wide_batch):
     assert m.torso_lean_error_deg < 0.1 and m.gravity_mpjpe_mm < 1.0 and m.pmpjpe_mm < 0.05
     assert m.up_error_deg < 0.1 and m.pitch_error_median_deg < 0.01 and m.roll_error_median_deg < 0.01
     assert m.contact_f1_right == 1.0 and m.contact_f1_left == 1.0
+    assert m.contact_precision == 1.0 and m.contact_recall == 1.0
     assert m.floor_error_mm < 5.0
     assert sum(m.up_from.values()) == 1
 
@@ -77,6 +78,7 @@ def test_motion_contacts_cost_little_on_a_perfect_motion(wide_batch):
     m = combine([part])
     assert 0.85 < m.contact_f1_right < 1.0 and 0.85 < m.contact_f1_left < 1.0
     assert part["said"][part["truth"]].all()
+    assert m.contact_recall == 1.0 and 0.7 < m.contact_precision < 1.0
 
 
 def test_a_wrong_gravity_shows_as_lean_and_up_error(wide_batch):
@@ -93,3 +95,18 @@ def test_a_wrong_gravity_shows_as_lean_and_up_error(wide_batch):
     assert m.gravity_mpjpe_mm > 20.0
     assert m.pmpjpe_mm < 0.05  # the pose itself is perfect: PA-MPJPE cannot see a tilt
     assert m.up_from == {"gravity": 1}
+
+
+def test_contact_precision_and_recall_by_hand():
+    """Right foot: said 1,1,0,0 against truth 1,0,1,0; left: said 1,0,0,0 against 1,0,0,0.
+    Pooled: 2 of 3 said are true (precision 2/3), 2 of 3 true are said (recall 2/3); F1 right
+    1/2, left 1."""
+    said = np.array([[1, 1], [1, 0], [0, 0], [0, 0]], dtype=bool)
+    truth = np.array([[1, 1], [0, 0], [1, 0], [0, 0]], dtype=bool)
+    part = {"gravity_mpjpe": np.zeros(4), "lean": np.zeros(4), "pmpjpe": np.zeros(4), "up": 0.0,
+            "pitch": 0.0, "roll": 0.0, "said": said, "truth": truth, "floor": np.zeros(3), "method": "gravity"}
+    m = combine([part])
+    assert m.contact_precision == pytest.approx(2 / 3) and m.contact_recall == pytest.approx(2 / 3)
+    assert m.contact_f1_right == pytest.approx(0.5) and m.contact_f1_left == pytest.approx(1.0)
+    none_said = combine([{**part, "said": np.zeros_like(said)}])
+    assert np.isnan(none_said.contact_precision) and none_said.contact_recall == 0.0

@@ -46,6 +46,7 @@ WORLD_ROWS = (
     ("world up error, mean / median (deg)", ("up_error_deg", "up_error_median_deg"), "{:.1f}"),
     ("camera pitch / roll error, median (deg)", ("pitch_error_median_deg", "roll_error_median_deg"), "{:.1f}"),
     ("foot contact F1 right / left", ("contact_f1_right", "contact_f1_left"), "{:.3f}"),
+    ("  contact precision / recall", ("contact_precision", "contact_recall"), "{:.3f}"),
     ("floor error in contact (mm)", "floor_error_mm", "{:.1f}"),
 )
 
