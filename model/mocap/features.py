@@ -292,10 +292,15 @@ def fk_residual(positions: np.ndarray, bones: np.ndarray, rotations: np.ndarray)
 # foot contacts
 
 
+def odd_window_frames(seconds: float, fps: float) -> int:
+    """Odd window length (frames, at least 1) closest to `seconds` at `fps`."""
+    half = int(np.floor((seconds * _check_fps(fps) - 1.0) / 2.0 + 0.5))
+    return 2 * max(half, 0) + 1
+
+
 def contact_window_frames(fps: float) -> int:
     """Odd window length (frames) closest to `CONTACT_WINDOW_S` at `fps`; 5 at 120 fps, 1 at 30."""
-    half = int(np.floor((CONTACT_WINDOW_S * _check_fps(fps) - 1.0) / 2.0 + 0.5))
-    return 2 * max(half, 0) + 1
+    return odd_window_frames(CONTACT_WINDOW_S, fps)
 
 
 def ground_height(positions: np.ndarray) -> float:

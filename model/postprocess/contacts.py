@@ -27,7 +27,7 @@ import numpy as np
 from scipy.ndimage import uniform_filter1d
 
 from .. import skeleton as S
-from ..mocap.features import CONTACT_HEIGHT_M, CONTACT_SPEED_MPS, contact_window_frames
+from ..mocap.features import CONTACT_HEIGHT_M, odd_window_frames
 from ..motion import Motion
 
 ABOVE_TOLERANCE_M = 2.0 * CONTACT_HEIGHT_M  # 40 mm above the standing ankle height
@@ -45,10 +45,9 @@ class ContactReport:
 
 
 def speed_window_frames(fps: float) -> int:
-    """Odd window (frames) closest to `SPEED_WINDOW_S` at `fps`, at least the labels' own
-    (`contact_window_frames`) and 3: 9 at 30 fps, 37 at 120."""
-    half = int(np.floor((SPEED_WINDOW_S * fps - 1.0) / 2.0 + 0.5))
-    return max(2 * max(half, 0) + 1, contact_window_frames(fps), 3)
+    """Odd window (frames) closest to `SPEED_WINDOW_S` at `fps`, at least 3: 9 at 30 fps, 37
+    at 120 (always longer than the labels' own 5/120 s window)."""
+    return max(odd_window_frames(SPEED_WINDOW_S, fps), 3)
 
 
 def still_and_down(positions: np.ndarray, fps: float, ground_ankle_y: float,
