@@ -14,9 +14,10 @@ percentile of 0.45-0.6 m/s, against the labels' limit of 0.12 m/s. So the speed 
 over 0.3 s and may reach 0.5 m/s (a swinging foot moves at 2-4 m/s), and an ankle counts as
 down from 80 mm below its standing height (the floor's level is an estimate, and a foot below
 it is not in the air) to 40 mm above it. These four numbers were chosen on training subjects
-only (CMU 02 and HDM05 bk, every third clip, the widened cameras, clean and noisy 2D: contact
-F1 0.889 / 0.908 -> 0.904 / 0.914 clean and 0.884 / 0.894 -> 0.908 / 0.911 noisy, with a broad
-optimum), never on the validation subjects.
+only (CMU 02 and HDM05 bk, every third clip, the widened cameras, clean and noisy 2D; a broad
+optimum), never on the validation subjects. The whole path's contact F1 there went from 0.889 /
+0.908 to 0.903 / 0.912 with clean 2D and from 0.883 / 0.895 to 0.906 / 0.908 with detector noise
+(`bench/RESULTS.md` section 10b).
 """
 
 from __future__ import annotations
