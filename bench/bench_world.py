@@ -9,6 +9,8 @@ Variants (all with the shipped MotioNet weights and the 2D fit):
 - gravity+contacts: what `motionet video` does now (no virtual camera for MotioNet, contacts
   also where a foot stays still on the floor, `postprocess.contacts`);
 - oracle gravity: the true world up (not available to users): the pose's own share of the error;
+- any variant ending in "-planted": without `postprocess.planted` (contacts carried while the
+  image shows the foot unmoved, the body slid along its camera ray onto the floor);
 - any variant with "net-contacts" in its name: the contact network (`model.contact_net`,
   `--contacts`) in place of E_Q's contact head, e.g. gravity+net-contacts+contacts.
 
@@ -65,7 +67,8 @@ def main() -> None:
         pred.rectify = variant.startswith("virtual")
         t0 = time.perf_counter()
         m = evaluate_world(lib, pred, clean=not a.noisy, oracle_gravity=variant == "oracle",
-                           motion_contacts=variant.endswith("+contacts") or variant == "oracle")
+                           motion_contacts="+contacts" in variant or variant == "oracle",
+                           keep_planted=not variant.endswith("-planted"))
         results["variants"][name] = {**m.to_dict(), "seconds": round(time.perf_counter() - t0, 1)}
         print(name, json.dumps(results["variants"][name]), flush=True)
     if a.json:

@@ -121,7 +121,7 @@ def _keypoints(batch: Batch) -> tuple[Keypoints2D, float]:
 
 
 def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gravity: bool = False,
-                       motion_contacts: bool = True) -> dict:
+                       motion_contacts: bool = True, keep_planted: bool = True) -> dict:
     """One clip's raw world-frame errors (see the module docstring). oracle_gravity: align with
     the true world up instead of the estimate (an upper bound that isolates the pose's share)."""
     from .postprocess import world as W
@@ -138,7 +138,8 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
 
         gravity = GravityEstimate.from_up(batch.up[0].numpy().astype(np.float64))
     motion, align = W.to_world(motion, gravity=gravity)
-    motion = plant_feet(motion, motion_contacts=motion_contacts, pin=foot_ik).motion
+    motion = plant_feet(motion, motion_contacts=motion_contacts, pin=foot_ik, view_axis=align.view_axis(),
+                        camera_centre=align.translation if keep_planted else None).motion
     pred = motion.positions()
     true_up = batch.up[0].numpy().astype(np.float64)
 
@@ -202,7 +203,8 @@ def combine(parts: list[dict]) -> WorldMetrics:
 
 def evaluate_world(library: MotionLibrary, predictor, clean: bool = True, seed: int = 2020,
                    cameras: C.CameraRanges = C.WIDE_CAMERAS, foot_ik: bool = True,
-                   oracle_gravity: bool = False, motion_contacts: bool = True, progress: Callable[[int, int], None] | None = None) -> WorldMetrics:
+                   oracle_gravity: bool = False, motion_contacts: bool = True, keep_planted: bool = True,
+                   progress: Callable[[int, int], None] | None = None) -> WorldMetrics:
     """World-frame metrics of `predictor` over every clip of `library`, each seen by one seeded
     camera of `cameras` (the same cameras for every predictor and run)."""
     cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0, camera=cameras)
@@ -210,7 +212,7 @@ def evaluate_world(library: MotionLibrary, predictor, clean: bool = True, seed: 
     parts = []
     for i, clip in enumerate(library.clips):
         parts.append(clip_world_metrics(sampler.sample_clip(clip, clean=clean), predictor, foot_ik, oracle_gravity,
-                                        motion_contacts))
+                                        motion_contacts, keep_planted))
         if progress:
             progress(i + 1, len(library.clips))
     return combine(parts)

@@ -45,6 +45,7 @@ if TYPE_CHECKING:  # these pull in torch / OpenCV; keep `motionet --help` fast
     from model.motion import Motion
     from model.postprocess.foot_ik import FootIKReport
     from model.postprocess.contacts import ContactReport
+    from model.postprocess.planted import PlantedReport
     from model.postprocess.world import WorldAlignment
 
 
@@ -153,6 +154,7 @@ class MotionReport:
     world_alignment: WorldAlignment | None = None  # identity in camera space
     foot_ik_report: FootIKReport | None = None  # None with --no-foot-ik
     contact_report: ContactReport | None = None  # None in camera space
+    planted_report: PlantedReport | None = None  # None in camera space
     # The fit to the 2D keypoints: mean reprojection residual before and after, in units of
     # the clip's 2D body scale; None with --no-refine.
     reprojection: tuple[float, float] | None = None
@@ -496,7 +498,8 @@ def estimate_motions(
         t2 = time.perf_counter()
         from model.postprocess.feet import plant_feet
 
-        feet = plant_feet(motion, on_floor=not options.camera_space, pin=options.foot_ik)
+        feet = plant_feet(motion, on_floor=not options.camera_space, pin=options.foot_ik,
+                          view_axis=alignment.view_axis(), camera_centre=alignment.translation)
         motion, contact_report, ik_report = feet.motion, feet.contact_report, feet.ik_report
         try:
             motion.check_finite()
@@ -513,6 +516,7 @@ def estimate_motions(
             world_alignment=alignment,
             foot_ik_report=ik_report,
             contact_report=contact_report,
+            planted_report=feet.planted_report,
             reprojection=reprojection,
         )
         out.append((motion, report, net_s, place_s + time.perf_counter() - t2))

@@ -109,6 +109,11 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
     if contacts is not None:
         rows.append(("foot contacts", f"{contacts.from_network} (frame, foot) from the network, "
                                       f"{contacts.added_from_motion} added where a foot stays still on the floor"))
+    planted = getattr(r, "planted_report", None)
+    if planted is not None:
+        rows.append(("feet on the floor", "no depth change needed" if planted.frames_slid == 0 else
+                     f"body moved along the camera ray in {planted.frames_slid} frames "
+                     f"(max {1000.0 * planted.max_slide_m:.0f} mm) to stand the planted feet on the floor"))
     if r.reprojection is not None:
         before, after = (100.0 * x for x in r.reprojection)
         rows.append(("2D fit", f"reprojection {before:.1f}% → {after:.1f}% of body size"))

@@ -367,6 +367,19 @@ def test_summary_says_where_world_up_came_from():
     align = replace(WorldAlignment.identity(), ground_method="camera_up")
     rows = dict(summary_rows(_result(report=replace(report, world_alignment=align))))
     assert "no gravity estimate" in rows["space"] and "camera (estimated)" not in rows
+    assert "feet on the floor" not in rows  # no planted report: nothing said
+
+
+def test_summary_says_how_far_the_feet_moved_the_depth():
+    from dataclasses import replace
+
+    from model.postprocess.planted import PlantedReport
+
+    rows = dict(summary_rows(_result(report=replace(_result().report, planted_report=PlantedReport(30, 42, 0.1234)))))
+    assert rows["feet on the floor"] == ("body moved along the camera ray in 42 frames (max 123 mm) "
+                                         "to stand the planted feet on the floor")
+    rows = dict(summary_rows(_result(report=replace(_result().report, planted_report=PlantedReport(0, 0, 0.0)))))
+    assert rows["feet on the floor"] == "no depth change needed"
 
 
 def test_summary_escapes_markup_in_paths():

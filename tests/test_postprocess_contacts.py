@@ -90,3 +90,34 @@ def test_foot_ik_pins_the_found_foot():
     assert np.ptp(ankle[down][:, [0, 2]], axis=0).max() < 0.001
     assert np.abs(ankle[down, 1] - standing_ankle_height(BONES)).max() < 0.005
     assert np.ptp(noisy.positions()[down, S.FEET[L]], axis=0).max() > 0.005
+
+
+def test_foot_speed_discounts_only_the_viewing_ray():
+    """Hand-computed: motion along the ray counts at DEPTH_SPEED_WEIGHT, across it in full;
+    the axis's length and sign do not matter; no axis counts every direction."""
+    from model.postprocess.contacts import DEPTH_SPEED_WEIGHT, foot_speed
+
+    v = np.array([[2.0, 0.0, 0.0], [0.0, 3.0, 0.0], [2.0, 3.0, 0.0]])
+    for axis in ([1.0, 0.0, 0.0], [-5.0, 0.0, 0.0]):
+        np.testing.assert_allclose(foot_speed(v, np.array(axis)),
+                                   [2.0 * DEPTH_SPEED_WEIGHT, 3.0, np.hypot(2.0 * DEPTH_SPEED_WEIGHT, 3.0)])
+    np.testing.assert_allclose(foot_speed(v, None), [2.0, 3.0, np.hypot(2.0, 3.0)])
+    # a ray tilted 45 degrees down: a vertical velocity is half along it, half across
+    np.testing.assert_allclose(foot_speed(np.array([0.0, 1.0, 0.0]), np.array([0.0, -1.0, 1.0])),
+                               np.sqrt(0.5 + 0.5 * DEPTH_SPEED_WEIGHT**2))
+
+
+def test_a_foot_drifting_along_the_camera_ray_stays_down_and_across_it_does_not():
+    """The same drift (twice the speed limit) is the depth noise of a planted foot when it runs
+    along the viewing ray (down: 2 x 0.25 of the limit), and a sliding foot when it runs across."""
+    from model.postprocess.contacts import DEPTH_SPEED_WEIGHT
+
+    assert 2.0 * DEPTH_SPEED_WEIGHT < 1.0
+    motion = one_leg_stance()
+    drift = motion.root_positions.copy()
+    drift[:, 2] += np.arange(motion.num_frames) * 2.0 * SPEED_TOLERANCE_MPS / 30.0
+    moving = motion.with_(root_positions=drift).positions()
+    ground = standing_ankle_height(BONES)
+    assert still_and_down(moving, 30.0, ground, view_axis=np.array([0.0, 0.0, -1.0]))[:, L].all()
+    assert not still_and_down(moving, 30.0, ground, view_axis=np.array([1.0, 0.0, 0.0]))[:, L].any()
+    assert not still_and_down(moving, 30.0, ground)[:, L].any()  # no camera: counted in full

@@ -81,6 +81,9 @@ def test_recovers_world_from_tilted_yawed_camera():
     np.testing.assert_allclose(pos, align.apply(cam.positions()), atol=1e-9)
     assert np.array_equal(out.rotations[:, 1:], cam.rotations[:, 1:])
     np.testing.assert_allclose(align.matrix() @ align.ground_normal, [0, 1, 0], atol=1e-12)
+    # The camera's viewing direction (camera -Z) in the recovered world is the one the test's
+    # camera was given: world -> camera is CAM_ROT, so camera -Z is CAM_ROT^-1 (0, 0, -1).
+    np.testing.assert_allclose(align.view_axis(), CAM_ROT.inv().apply([0.0, 0.0, -1.0]), atol=1e-6)
 
 
 def test_yaw_uses_facing_not_path():

@@ -10,14 +10,18 @@ a contact is kept where either the head or the rule says so.
 
 The output's ankles are much noisier than mocap: where the mocap foot is planted, the predicted
 ankle's speed has a median of 0.14 m/s (clean 2D) to 0.21 m/s (detector noise) and a 90th
-percentile of 0.45-0.6 m/s, against the labels' limit of 0.12 m/s. So the speed is averaged
-over 0.3 s and may reach 0.5 m/s (a swinging foot moves at 2-4 m/s), and an ankle counts as
-down from 80 mm below its standing height (the floor's level is an estimate, and a foot below
-it is not in the air) to 40 mm above it. These four numbers were chosen on training subjects
-only (CMU 02 and HDM05 bk, every third clip, the widened cameras, clean and noisy 2D; a broad
-optimum), never on the validation subjects. The whole path's contact F1 there went from 0.889 /
-0.908 to 0.903 / 0.912 with clean 2D and from 0.883 / 0.895 to 0.906 / 0.908 with detector noise
-(`bench/RESULTS.md` section 10b).
+percentile of 0.45-0.6 m/s, against the labels' limit of 0.12 m/s. Most of that noise lies
+along the camera's viewing ray, the direction a single view does not see: at planted feet the
+speed along the ray has a median of 0.13-0.17 m/s, the speed across it 0.06-0.12. So the speed
+counts motion along the ray at a quarter (`DEPTH_SPEED_WEIGHT`), is averaged over 0.3 s and may
+reach 0.3 m/s (a swinging foot moves at 2-4 m/s), and an ankle counts as down from 80 mm below
+its standing height (the floor's level is an estimate, and a foot below it is not in the air)
+to 40 mm above it. These numbers were chosen on training subjects only (CMU 02 and HDM05 bk,
+then checked on CMU 01 and HDM05 dg, every third clip, the widened cameras, clean and noisy 2D;
+a broad optimum), never on the validation subjects. Discounting the ray raised the whole path's
+mean contact F1 there by 0.005 (02 + bk: 0.918 -> 0.923 clean, 0.910 -> 0.915 noisy) and by
+0.017-0.021 on the harder pair (01 + dg: 0.711 -> 0.728, 0.695 -> 0.716), against the rule
+that counted every direction alike with a 0.5 m/s limit (`bench/RESULTS.md` section 10c).
 """
 
 from __future__ import annotations
@@ -33,8 +37,9 @@ from ..motion import Motion
 
 ABOVE_TOLERANCE_M = 2.0 * CONTACT_HEIGHT_M  # 40 mm above the standing ankle height
 BELOW_TOLERANCE_M = 4.0 * CONTACT_HEIGHT_M  # 80 mm below it
-SPEED_TOLERANCE_MPS = 0.5
+SPEED_TOLERANCE_MPS = 0.3
 SPEED_WINDOW_S = 0.3
+DEPTH_SPEED_WEIGHT = 0.25  # how much motion along the camera's viewing ray counts
 
 
 @dataclass(frozen=True)
@@ -51,28 +56,46 @@ def speed_window_frames(fps: float) -> int:
     return max(odd_window_frames(SPEED_WINDOW_S, fps), 3)
 
 
+def foot_speed(velocity: np.ndarray, view_axis: np.ndarray | None,
+               depth_weight: float = DEPTH_SPEED_WEIGHT) -> np.ndarray:
+    """Speed `(...)` m/s of velocities `(..., 3)` m/s with the part along the camera's viewing
+    ray `view_axis` `(3,)` (any length, either sign; world frame) counted at `depth_weight`.
+    view_axis None: no camera is known, and every direction counts in full."""
+    if view_axis is None:
+        return np.linalg.norm(velocity, axis=-1)
+    axis = np.asarray(view_axis, dtype=np.float64)
+    axis = axis / np.linalg.norm(axis)
+    along = velocity @ axis
+    across = velocity - along[..., None] * axis
+    return np.sqrt(np.sum(across**2, axis=-1) + (depth_weight * along) ** 2)
+
+
 def still_and_down(positions: np.ndarray, fps: float, ground_ankle_y: float,
+                   view_axis: np.ndarray | None = None,
                    above_tol: float = ABOVE_TOLERANCE_M, below_tol: float = BELOW_TOLERANCE_M,
                    speed_tol: float = SPEED_TOLERANCE_MPS) -> np.ndarray:
     """`(T, 2)` bool: the (right, left) ankle of world positions `(T, 17, 3)` metres lies between
     `below_tol` below and `above_tol` above `ground_ankle_y` (its height when standing), and its
-    speed, averaged over `speed_window_frames(fps)`, is below `speed_tol` m/s."""
+    speed (`foot_speed`, motion along the camera's viewing ray `view_axis` `(3,)` discounted),
+    averaged over `speed_window_frames(fps)`, is below `speed_tol` m/s."""
     feet = positions[:, list(S.FEET)]
     T = feet.shape[0]
     rise = feet[..., 1] - ground_ankle_y
     near = (rise > -below_tol) & (rise < above_tol)
     if T < 2:
         return near
-    speed = np.linalg.norm(np.gradient(feet, 1.0 / fps, axis=0), axis=-1)
+    speed = foot_speed(np.gradient(feet, 1.0 / fps, axis=0), view_axis)
     window = speed_window_frames(fps)
     return near & (uniform_filter1d(speed, size=window, axis=0, mode="nearest") < speed_tol)
 
 
-def add_motion_contacts(motion: Motion, ground_ankle_y: float, threshold: float = 0.5) -> tuple[Motion, ContactReport]:
+def add_motion_contacts(motion: Motion, ground_ankle_y: float, view_axis: np.ndarray | None = None,
+                        threshold: float = 0.5) -> tuple[Motion, ContactReport]:
     """World-frame `motion` with contacts where the network said so (p > threshold) or where the
-    foot is still at floor level (`still_and_down`); added contacts get probability 1."""
+    foot is still at floor level (`still_and_down`; `view_axis` `(3,)`: the camera's viewing
+    direction in the world frame, `WorldAlignment.view_axis`); added contacts get probability 1."""
     said = np.asarray(motion.contacts) > threshold
-    rule = still_and_down(motion.positions(), motion.fps, ground_ankle_y)
+    rule = still_and_down(motion.positions(), motion.fps, ground_ankle_y, view_axis)
     added = rule & ~said
     contacts = np.where(added, 1.0, motion.contacts)
     return motion.with_(contacts=contacts), ContactReport(int(said.sum()), int(added.sum()))

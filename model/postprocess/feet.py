@@ -6,9 +6,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from ..motion import Motion
 from .contacts import ContactReport, add_motion_contacts
 from .foot_ik import FootIKReport, foot_ik
+from .planted import PlantedReport, keep_planted
 from .world import standing_ankle_height
 
 
@@ -17,20 +20,30 @@ class PlantedFeet:
     motion: Motion
     contact_report: ContactReport | None  # None in camera space or without motion contacts
     ik_report: FootIKReport | None  # None without foot IK
+    planted_report: PlantedReport | None = None  # None without a camera centre or a floor
 
 
 def plant_feet(motion: Motion, on_floor: bool = True, motion_contacts: bool = True,
-               pin: bool = True) -> PlantedFeet:
+               pin: bool = True, view_axis: np.ndarray | None = None,
+               camera_centre: np.ndarray | None = None) -> PlantedFeet:
     """Contacts and foot IK for a motion placed by `world.to_world` (`on_floor`: its floor is
     Y = 0, so an ankle in contact stands `standing_ankle_height` above it) or left in camera
     space (no floor: no contacts are read from the motion, and each pin keeps its own mean
     height). motion_contacts: add the contacts the motion shows (a still ankle on the floor,
-    `contacts.add_motion_contacts`) to the network's; pin: run `foot_ik`."""
+    `contacts.add_motion_contacts`) to the network's; pin: run `foot_ik`. view_axis `(3,)`:
+    the camera's viewing direction in the motion's frame (`WorldAlignment.view_axis`), along
+    which the motion rule discounts the ankles' speed; None counts every direction.
+    camera_centre `(3,)`: the camera's position in that frame (`WorldAlignment.translation`);
+    given, contacts are carried while the image shows the foot unmoved and the body is slid
+    along its camera ray onto the floor (`planted.keep_planted`) before foot IK."""
     ground_y = standing_ankle_height(motion.bones) if on_floor else None
     contact_report = None
     if on_floor and motion_contacts:
-        motion, contact_report = add_motion_contacts(motion, ground_y)
+        motion, contact_report = add_motion_contacts(motion, ground_y, view_axis)
+    planted_report = None
+    if on_floor and camera_centre is not None:
+        motion, planted_report = keep_planted(motion, camera_centre, ground_y)
     ik_report = None
     if pin:
         motion, ik_report = foot_ik(motion, ground_y=ground_y)
-    return PlantedFeet(motion, contact_report, ik_report)
+    return PlantedFeet(motion, contact_report, ik_report, planted_report)

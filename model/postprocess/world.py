@@ -104,6 +104,10 @@ class WorldAlignment:
         """`(3, 3)` rotation matrix R."""
         return Q.to_scipy(self.rotation).as_matrix()[0]
 
+    def view_axis(self) -> np.ndarray:
+        """`(3,)` unit vector: the direction the camera looks (camera -Z) in the world frame."""
+        return self.matrix() @ np.array([0.0, 0.0, -1.0])
+
     def apply(self, points: np.ndarray) -> np.ndarray:
         """Camera-frame points `(..., 3)` -> world `(..., 3)`."""
         return np.asarray(points, dtype=np.float64) @ self.matrix().T + self.translation

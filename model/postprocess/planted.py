@@ -1,0 +1,138 @@
+"""Planted feet that the view can vouch for, and the depth that puts them on the floor.
+
+One camera sees where a foot is across its viewing ray, not along it. From a high camera the
+ray runs steeply down, so an error in the network's depth moves the whole body up or down: in a
+squat filmed from 65° above (a validation clip), the predicted hips stayed at 0.9 m while the
+true ones sank to 0.36 m, and the planted feet rose 0.6 m off the floor. The contact head and
+the still-and-down rule (`contacts`) then see a raised foot and drop the contact, foot IK pins
+nothing, and the figure floats.
+
+Two steps, in the world frame after `world.to_world`, both using only what the camera sees:
+
+1. `persist_contacts`: a contact that began on the floor lasts while the ankle stays put
+   across its camera ray (within `PERSIST_RADIUS_M`), whatever its height does: the image says
+   the foot has not moved, and a foot that has not moved in the image is still standing where
+   it stood (the head or `contacts.still_and_down` found the foot at first; this carries it
+   through the frames where the depth error lifts it). These carried contacts only steer step 2.
+2. `slide_onto_floor`: in each frame with a planted foot, the whole body moves along the ray
+   through its root (so the root's image position is kept exactly, the others' to the change in
+   distance) by the amount that puts the planted ankles at their standing height above Y = 0;
+   between such frames the shift is interpolated, then smoothed. Where the ray is nearly level
+   (a camera at hip height) the height says nothing about depth, and nothing moves.
+
+Written here, not with a library: it is a few lines of ray geometry on the Motion's arrays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import uniform_filter1d
+
+from .. import skeleton as S
+from ..mocap.features import CONTACT_HEIGHT_M
+from ..motion import Motion
+
+PERSIST_RADIUS_M = 0.03  # across-ray distance from where the contact began
+MIN_RAY_SLOPE = np.sin(np.radians(10.0))  # rays flatter than this leave the depth alone
+MAX_DEPTH_CHANGE = 0.3  # at most 30 % nearer or farther along the root's ray
+SMOOTH_S = 0.2  # the shift is smoothed over this window
+HEIGHT_DEADBAND_M = CONTACT_HEIGHT_M  # 20 mm: planted ankles this close to their height stay
+
+_FEET = list(S.FEET)
+
+
+@dataclass(frozen=True)
+class PlantedReport:
+    """What `keep_planted` did: (frame, foot) contacts carried through by the image for the
+    slide, frames whose depth moved, and the largest move (metres)."""
+
+    contacts_carried: int
+    frames_slid: int
+    max_slide_m: float
+
+
+def _across_ray(points: np.ndarray, camera_centre: np.ndarray, anchor: np.ndarray) -> np.ndarray:
+    """Distances `(N,)` metres of `points (N, 3)` from `anchor (3,)` across the ray from
+    `camera_centre (3,)` through the anchor (the part of the move the image shows)."""
+    ray = anchor - camera_centre
+    ray = ray / np.linalg.norm(ray)
+    d = points - anchor
+    return np.linalg.norm(d - (d @ ray)[:, None] * ray, axis=-1)
+
+
+def persist_contacts(motion: Motion, camera_centre: np.ndarray, radius_m: float = PERSIST_RADIUS_M,
+                     threshold: float = 0.5) -> tuple[Motion, int]:
+    """World-frame `motion` whose contacts (p > threshold) are extended forward and backward in
+    time while the ankle stays within `radius_m` across its camera ray of where it was at the
+    contact's last (first) frame; `camera_centre (3,)` world metres (`WorldAlignment.translation`).
+    Carried frames get probability 1. Returns the motion and how many (frame, foot) were added."""
+    contacts = np.asarray(motion.contacts, dtype=np.float64)
+    said = contacts > threshold
+    out = said.copy()
+    ankles = motion.positions()[:, _FEET]  # (T, 2, 3)
+    T = ankles.shape[0]
+    centre = np.asarray(camera_centre, dtype=np.float64)
+    for foot in range(2):
+        for direction in (1, -1):
+            order = range(T) if direction == 1 else range(T - 1, -1, -1)
+            anchor = None
+            for t in order:
+                if said[t, foot]:
+                    anchor = ankles[t, foot]
+                    continue
+                if anchor is None:
+                    continue
+                if _across_ray(ankles[t, foot][None], centre, anchor)[0] < radius_m:
+                    out[t, foot] = True
+                else:
+                    anchor = None
+    added = out & ~said
+    return motion.with_(contacts=np.where(added, 1.0, contacts)), int(added.sum())
+
+
+def slide_onto_floor(motion: Motion, camera_centre: np.ndarray, ground_ankle_y: float,
+                     threshold: float = 0.5) -> tuple[Motion, int, float]:
+    """World-frame `motion` (floor Y = 0) moved, frame by frame, along the ray from
+    `camera_centre (3,)` through its root so that the ankles in contact (p > threshold) sit at
+    `ground_ankle_y` on average; frames between planted ones get the interpolated move, the
+    move is smoothed over `SMOOTH_S`, limited to `MAX_DEPTH_CHANGE` of the distance, and left
+    out where the root's ray is flatter than `MIN_RAY_SLOPE`; ankles within `HEIGHT_DEADBAND_M`
+    of their height count as on the floor (only the rest of the error is corrected). Returns the motion, the number of
+    frames that moved and the largest move in metres."""
+    T = motion.num_frames
+    planted = np.asarray(motion.contacts) > threshold  # (T, 2)
+    root = np.asarray(motion.root_positions, dtype=np.float64)
+    ray = root - np.asarray(camera_centre, dtype=np.float64)  # (T, 3), camera -> root
+    distance = np.linalg.norm(ray, axis=-1)
+    slope = ray[:, 1] / np.maximum(distance, 1e-9)
+    ankle_y = motion.positions()[:, _FEET, 1]
+    have = planted.any(axis=1) & (np.abs(slope) > MIN_RAY_SLOPE)
+    if T == 0 or not have.any():
+        return motion, 0, 0.0
+    error = np.where(planted, ankle_y - ground_ankle_y, 0.0).sum(axis=1) / np.maximum(planted.sum(axis=1), 1)
+    # A planted ankle is as much as the labels' own tolerance off its standing height (heel
+    # strike, toe off): only what lies beyond it is a depth error.
+    error = np.sign(error) * np.maximum(np.abs(error) - HEIGHT_DEADBAND_M, 0.0)
+    # root + s * ray lowers the ankles by -s * ray_y: s = -error / ray_y, as a fraction of distance
+    s = np.zeros(T)
+    s[have] = np.clip(-error[have] / ray[have, 1], -MAX_DEPTH_CHANGE, MAX_DEPTH_CHANGE)
+    frames = np.arange(T)
+    s = np.interp(frames, frames[have], s[have])
+    window = max(1, int(round(SMOOTH_S * motion.fps)) | 1)
+    s = uniform_filter1d(s, size=window, mode="nearest")
+    s = np.clip(s, -MAX_DEPTH_CHANGE, MAX_DEPTH_CHANGE)
+    move = s[:, None] * ray
+    moved = np.linalg.norm(move, axis=-1)
+    return motion.with_(root_positions=root + move), int((moved > 1e-4).sum()), float(moved.max())
+
+
+def keep_planted(motion: Motion, camera_centre: np.ndarray, ground_ankle_y: float) -> tuple[Motion, PlantedReport]:
+    """`slide_onto_floor` with the contacts `persist_contacts` carries; the motion keeps its own
+    contacts. Carried contacts steer only the depth: output as contacts (so foot IK pinned
+    them), they cost contact precision on training subjects (CMU 02 + HDM05 bk: 0.90 -> 0.88 at
+    a 15 mm radius, 0.86 at 30) for a smaller floor error (bench/RESULTS.md section 10c)."""
+    carried_motion, carried = persist_contacts(motion, camera_centre, PERSIST_RADIUS_M)
+    slid, frames, largest = slide_onto_floor(carried_motion, camera_centre, ground_ankle_y)
+    return slid.with_(contacts=motion.contacts), PlantedReport(carried, frames, largest)

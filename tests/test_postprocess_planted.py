@@ -1,0 +1,150 @@
+"""Planted feet and the camera's rays (`model.postprocess.planted`): a depth error moves the
+body along the rays, which a high camera cannot see in the image but the floor can correct.
+Known geometry throughout: a standing figure, a camera 3 m up and 4 m back."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from model import quaternion as Q
+from model import skeleton as S
+from model.motion import Motion
+from model.postprocess import standing_ankle_height
+from model.postprocess.planted import (HEIGHT_DEADBAND_M, MAX_DEPTH_CHANGE, MIN_RAY_SLOPE, PERSIST_RADIUS_M,
+                                       keep_planted, persist_contacts, slide_onto_floor)
+
+BONES = np.array([0.11, 0.44, 0.41, 0.12, 0.26, 0.11, 0.17, 0.16, 0.29, 0.25])
+HIGH_CAMERA = np.array([0.0, 3.0, 4.0])  # looks down at the figure at the origin, ~30 degrees
+T = 60
+
+
+def standing(contacts: float = 1.0) -> Motion:
+    """A figure standing still with both ankles at their standing height (floor at Y = 0)."""
+    rot = Q.np_qidentity((T, S.NUM_JOINTS))
+    root = np.zeros((T, 3))
+    pos = Motion(BONES, rot, root, np.zeros((T, 2)), 30.0).positions()
+    root[:, 1] = standing_ankle_height(BONES) - pos[:, list(S.FEET), 1].mean(axis=1)
+    return Motion(BONES, rot, root, np.full((T, 2), contacts), 30.0)
+
+
+def along_rays(motion: Motion, k: np.ndarray, centre: np.ndarray = HIGH_CAMERA) -> np.ndarray:
+    """Joint positions `(T, 17, 3)` with every joint moved along its own ray from `centre`,
+    to k `(T,)` times its distance: what the camera sees does not change at all."""
+    p = motion.positions()
+    return centre + k[:, None, None] * (p - centre)
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    c = np.sum(a * b, axis=-1) / np.linalg.norm(a, axis=-1) / np.linalg.norm(b, axis=-1)
+    return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
+def test_a_contact_lasts_while_the_ankle_moves_only_along_its_ray():
+    """Contacts given in the first 5 frames only; the ankles then drift toward the camera along
+    their rays (a depth error of up to 15 %): every later frame is carried. When the left foot
+    then steps 10 cm sideways (across the ray), its contact ends there and nowhere before."""
+    base = standing(contacts=0.0)
+    contacts = np.zeros((T, 2))
+    contacts[:5] = 1.0
+    k = 1.0 - 0.15 * np.sin(np.linspace(0.0, np.pi, T))
+    moved = along_rays(base, k)
+    step = 40
+    moved[step:, S.FEET[1], 0] += 0.10
+    # A motion whose FK gives exactly those ankles is not needed: persist_contacts reads the
+    # ankles only, so hand it a stand-in whose positions() are these.
+    class Placed(Motion):
+        def positions(self) -> np.ndarray:  # noqa: D102
+            return moved
+
+    out, added = persist_contacts(Placed(BONES, base.rotations, base.root_positions, contacts, 30.0), HIGH_CAMERA)
+    right, left = out.contacts[:, 0] > 0.5, out.contacts[:, 1] > 0.5
+    assert right.all()
+    assert left[:step].all() and not left[step:].any()
+    assert added == (T - 5) + (step - 5)
+    # and the ankles really did move: along the ray by up to 15 % of ~5 m, across it by nothing
+    assert np.abs(moved[:, S.FEET[0]] - base.positions()[:, S.FEET[0]]).max() > 0.5
+
+
+def test_persistence_stops_at_the_radius():
+    base = standing(contacts=0.0)
+    contacts = np.zeros((T, 2))
+    contacts[0] = 1.0
+    slide = np.zeros((T, 17, 3))
+    slide[:, :, 0] = np.arange(T)[:, None] * 0.002  # 2 mm per frame across the ray (sideways)
+    moved = base.positions() + slide
+
+    class Placed(Motion):
+        def positions(self) -> np.ndarray:  # noqa: D102
+            return moved
+
+    out, _ = persist_contacts(Placed(BONES, base.rotations, base.root_positions, contacts, 30.0), HIGH_CAMERA)
+    carried = np.flatnonzero(out.contacts[:, 0] > 0.5)
+    # frames within PERSIST_RADIUS_M of frame 0, nearly all of it across the ray
+    expected = int(np.ceil(PERSIST_RADIUS_M / 0.002))
+    assert abs(len(carried) - expected) <= 2
+    assert carried.max() < expected + 2
+
+
+def test_a_body_lifted_along_the_root_ray_is_put_back_on_the_floor():
+    """The whole figure moved toward a high camera along the ray through its root (a uniform
+    depth error: the image is unchanged at the root) floats about 20 cm; with its feet planted the
+    slide puts the ankles back to within HEIGHT_DEADBAND_M of their standing height (the labels'
+    own tolerance: closer is left alone) and keeps the root on its ray."""
+    truth = standing()
+    ray = truth.root_positions - HIGH_CAMERA
+    lifted = truth.with_(root_positions=HIGH_CAMERA + 0.9 * ray)
+    rise = lifted.positions()[:, list(S.FEET), 1] - standing_ankle_height(BONES)
+    assert rise.min() > 0.15
+    out, frames, largest = slide_onto_floor(lifted, HIGH_CAMERA, standing_ankle_height(BONES))
+    np.testing.assert_allclose(out.positions()[:, list(S.FEET), 1], standing_ankle_height(BONES) + HEIGHT_DEADBAND_M,
+                               atol=1e-9)
+    # the move is along the ray: 0.1 of the distance less the deadband's share of the height
+    expected = (rise[0, 0] - HEIGHT_DEADBAND_M) / -ray[0, 1] * np.linalg.norm(ray[0])
+    assert frames == T and largest == pytest.approx(expected, rel=1e-9)
+    assert _angle_deg(out.root_positions - HIGH_CAMERA, ray).max() < 1e-6
+    # ankles already within the deadband do not move the body
+    near = truth.with_(root_positions=truth.root_positions + [0.0, 0.5 * HEIGHT_DEADBAND_M, 0.0])
+    assert slide_onto_floor(near, HIGH_CAMERA, standing_ankle_height(BONES))[1] == 0
+
+
+def test_frames_without_contact_get_the_interpolated_slide_and_the_limit_holds():
+    truth = standing(contacts=0.0)
+    ray = truth.root_positions - HIGH_CAMERA
+    lifted = truth.with_(root_positions=HIGH_CAMERA + 0.9 * ray)
+    contacts = np.zeros((T, 2))
+    contacts[[0, -1]] = 1.0  # planted at both ends only
+    out, frames, _ = slide_onto_floor(lifted.with_(contacts=contacts), HIGH_CAMERA, standing_ankle_height(BONES))
+    # the same move throughout: every frame's ankles end where the planted ends' do
+    np.testing.assert_allclose(out.positions()[:, list(S.FEET), 1], standing_ankle_height(BONES) + HEIGHT_DEADBAND_M,
+                               atol=1e-9)
+    assert frames == T
+    far = standing().with_(root_positions=HIGH_CAMERA + 0.2 * ray)  # 80 % too near: beyond the limit
+    out, _, largest = slide_onto_floor(far, HIGH_CAMERA, standing_ankle_height(BONES))
+    assert largest == pytest.approx(MAX_DEPTH_CHANGE * np.linalg.norm(0.2 * ray[0]), rel=1e-6)
+
+
+def test_a_level_camera_leaves_the_depth_alone():
+    """A ray less steep than MIN_RAY_SLOPE: its height says nothing about the depth."""
+    truth = standing()
+    root = truth.root_positions[0]
+    level = root + np.array([0.0, 0.5 * MIN_RAY_SLOPE * 4.0, 4.0])  # 4 m away, nearly level
+    lifted = truth.with_(root_positions=truth.root_positions + [0.0, 0.2, 0.0])
+    out, frames, largest = slide_onto_floor(lifted, level, standing_ankle_height(BONES))
+    assert frames == 0 and largest == 0.0
+    np.testing.assert_array_equal(out.root_positions, lifted.root_positions)
+
+
+def test_keep_planted_keeps_the_motions_own_contacts():
+    """Carried contacts steer the slide only; the output's contacts are the input's."""
+    truth = standing(contacts=0.0)
+    contacts = np.zeros((T, 2))
+    contacts[:3] = 1.0
+    ray = truth.root_positions - HIGH_CAMERA
+    lifted = truth.with_(root_positions=HIGH_CAMERA + 0.9 * ray, contacts=contacts)
+    out, report = keep_planted(lifted, HIGH_CAMERA, standing_ankle_height(BONES))
+    np.testing.assert_array_equal(out.contacts, contacts)
+    # the uniform lift moves the ankles across their own rays by a few cm only (their rays
+    # and the root's differ by ~10 degrees), so the contacts are carried and the slide fixes all
+    assert report.contacts_carried > 0 and report.frames_slid == T
+    assert np.abs(out.positions()[:, list(S.FEET), 1] - standing_ankle_height(BONES)).max() < HEIGHT_DEADBAND_M + 0.02
