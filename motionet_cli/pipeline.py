@@ -520,6 +520,9 @@ def estimate_motions(
             reprojection=reprojection,
         )
         out.append((motion, report, net_s, place_s + time.perf_counter() - t2))
+    if not options.camera_space:  # sliding onto the floor may have moved the first root off X = Z = 0
+        starts = world.start_at_origin([m for m, *_ in out])
+        out = [(m, *rest) for m, (_, *rest) in zip(starts, out, strict=True)]
     return out
 
 

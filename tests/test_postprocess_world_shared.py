@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from model.motion import Motion
 from model.postprocess import world
 from test_postprocess_world import to_camera, world_walk
 
@@ -82,3 +83,21 @@ def test_with_gravity_world_up_is_the_estimate_and_the_floor_still_the_lowest():
     (alone,), _ = world.to_world_shared([on_floor], gravity=gravity)
     np.testing.assert_allclose(b.positions()[:, :, 1].min(), alone.positions()[:, :, 1].min(), atol=0.01)
     np.testing.assert_allclose(a.positions()[:, :, 1].min() - b.positions()[:, :, 1].min(), 0.5, atol=0.01)
+
+
+def test_start_at_origin_moves_everyone_together():
+    """The first root goes back to X = Z = 0 at frame 0; heights and the people's offsets from
+    each other stay (hand-computed)."""
+    from model.postprocess.world import start_at_origin
+
+    T = 5
+    rot = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (T, 17, 1))
+    bones = np.full(10, 0.2)
+    first = Motion(bones, rot, np.tile([0.04, 0.9, -0.03], (T, 1)) + np.arange(T)[:, None] * [0.1, 0.0, 0.0],
+                   np.zeros((T, 2)), 30.0)
+    second = first.with_(root_positions=first.root_positions + [1.0, 0.2, 0.5])
+    a, b = start_at_origin([first, second])
+    np.testing.assert_allclose(a.root_positions[0], [0.0, 0.9, 0.0])
+    np.testing.assert_allclose(a.root_positions[:, 1], first.root_positions[:, 1])
+    np.testing.assert_allclose(b.root_positions - a.root_positions, [[1.0, 0.2, 0.5]] * T)
+    assert start_at_origin([]) == []

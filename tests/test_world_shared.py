@@ -110,3 +110,23 @@ def test_camera_pitch_and_roll_are_estimated(shared_dir, predictor):
             roll_err.append(part["roll"])
     assert np.median(pitch_err) <= 6.0 and np.median(roll_err) <= 6.0
     assert max(pitch_err) < 25.0 and max(roll_err) < 25.0
+
+
+SQUAT = "data/mocap/val/hdm05_amc/tr/HDM_tr_squat1Reps_052_120.amc"
+
+
+@pytest.mark.parametrize("pitch", [45.0, 65.0])
+def test_a_squat_from_above_keeps_its_feet_on_the_floor(shared_dir, predictor, pitch):
+    """A validation squat (both feet planted throughout) seen from a camera looking down 45 or
+    65 degrees (camera seed 2 of `_batch`, one where the network's depth error lifts the feet:
+    floor error 34 and 103 mm without the slide, measured once): sliding the body along the
+    camera's rays (`postprocess.planted`) keeps the planted feet within the issue's 3 cm, at
+    least halves the floor error, and does not make the pose worse."""
+    clip = build_library([shared_dir / SQUAT]).clips[0]
+    assert clip.contacts.mean() > 0.8  # planted almost throughout
+    batch = _batch(clip, pitch=pitch, roll=0.0, seed=2)
+    with_slide = combine([clip_world_metrics(batch, predictor)])
+    without = combine([clip_world_metrics(batch, predictor, keep_planted=False)])
+    assert with_slide.floor_error_mm < 30.0
+    assert with_slide.floor_error_mm < 0.5 * without.floor_error_mm
+    assert with_slide.pmpjpe_mm < without.pmpjpe_mm + 1.0

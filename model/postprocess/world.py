@@ -292,6 +292,17 @@ def to_world_shared(
     return out, align
 
 
+def start_at_origin(motions: Sequence[Motion]) -> list[Motion]:
+    """World-frame motions moved together, horizontally, so that the first one's root starts at
+    X = Z = 0 again (the floor stays at Y = 0; everyone keeps their place relative to the first).
+    `to_world` puts it there; steps after it that move the body (`planted.keep_planted`) may
+    shift it by a few centimetres."""
+    if not motions or motions[0].num_frames == 0:
+        return list(motions)
+    offset = np.asarray(motions[0].root_positions[0], dtype=np.float64) * np.array([1.0, 0.0, 1.0])
+    return [m.with_(root_positions=np.asarray(m.root_positions) - offset) for m in motions]
+
+
 def pool_gravity(estimates: Sequence[GravityEstimate | None], frames: Sequence[int]) -> GravityEstimate | None:
     """One gravity estimate for people filmed by one camera, from each person's (`None`: that
     person had none): the unit mean of their `up (3,)` vectors weighted by `frames` (each
