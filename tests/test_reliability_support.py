@@ -1,7 +1,8 @@
 """Helpers shared by tests/test_fuzz_*.py and tests/test_reliability_*.py (no tests here).
 
 - `FUZZ`: hypothesis settings for reader fuzzing: a modest example count (the CI machine has
-  two cores), a per-example deadline, no example database written into the checkout.
+  two cores), no per-example deadline (speed is not what these tests judge), no example
+  database written into the checkout.
 - `time_limit`: a hard wall-clock limit per example (SIGALRM), so a reader that loops forever
   fails the test instead of hanging it; hypothesis' deadline only judges an example after it
   returns.
@@ -21,7 +22,9 @@ from model.errors import InputError
 
 FUZZ = settings(
     max_examples=60,
-    deadline=3000,  # ms; generous because the machine is shared with training jobs
+    # No per-example deadline: it judges speed, which on a shared two-core machine is noise (an
+    # example took 3.5 s under two trainings); hangs are caught by `time_limit` instead.
+    deadline=None,
     database=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture,
                            HealthCheck.data_too_large],
