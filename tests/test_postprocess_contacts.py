@@ -102,6 +102,9 @@ def test_foot_speed_discounts_only_the_viewing_ray():
         np.testing.assert_allclose(foot_speed(v, np.array(axis)),
                                    [2.0 * DEPTH_SPEED_WEIGHT, 3.0, np.hypot(2.0 * DEPTH_SPEED_WEIGHT, 3.0)])
     np.testing.assert_allclose(foot_speed(v, None), [2.0, 3.0, np.hypot(2.0, 3.0)])
+    # one ray per velocity: each row with its own axis, as if given alone
+    rays = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 2.0]])
+    np.testing.assert_allclose(foot_speed(v, rays, depth_weight=0.0), [0.0, 0.0, np.hypot(2.0, 3.0)])
     # a ray tilted 45 degrees down: a vertical velocity is half along it, half across
     np.testing.assert_allclose(foot_speed(np.array([0.0, 1.0, 0.0]), np.array([0.0, -1.0, 1.0])),
                                np.sqrt(0.5 + 0.5 * DEPTH_SPEED_WEIGHT**2))

@@ -59,13 +59,14 @@ def speed_window_frames(fps: float) -> int:
 def foot_speed(velocity: np.ndarray, view_axis: np.ndarray | None,
                depth_weight: float = DEPTH_SPEED_WEIGHT) -> np.ndarray:
     """Speed `(...)` m/s of velocities `(..., 3)` m/s with the part along the camera's viewing
-    ray `view_axis` `(3,)` (any length, either sign; world frame) counted at `depth_weight`.
+    ray `view_axis` `(3,)` or one ray per velocity `(..., 3)` (any length, either sign; world
+    frame) counted at `depth_weight` (0: only the motion across the ray, what the image shows).
     view_axis None: no camera is known, and every direction counts in full."""
     if view_axis is None:
         return np.linalg.norm(velocity, axis=-1)
     axis = np.asarray(view_axis, dtype=np.float64)
-    axis = axis / np.linalg.norm(axis)
-    along = velocity @ axis
+    axis = axis / np.linalg.norm(axis, axis=-1, keepdims=True)
+    along = np.sum(velocity * axis, axis=-1)
     across = velocity - along[..., None] * axis
     return np.sqrt(np.sum(across**2, axis=-1) + (depth_weight * along) ** 2)
 

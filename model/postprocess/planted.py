@@ -20,7 +20,8 @@ Two steps, in the world frame after `world.to_world`, both using only what the c
    between such frames the shift is interpolated, then smoothed. Where the ray is nearly level
    (a camera at hip height) the height says nothing about depth, and nothing moves.
 
-Written here, not with a library: it is a few lines of ray geometry on the Motion's arrays.
+Written here, not with a library: it is a few lines of ray geometry on the Motion's arrays
+(the across-ray part is `contacts.foot_speed`'s).
 """
 
 from __future__ import annotations
@@ -31,8 +32,9 @@ import numpy as np
 from scipy.ndimage import uniform_filter1d
 
 from .. import skeleton as S
-from ..mocap.features import CONTACT_HEIGHT_M
+from ..mocap.features import CONTACT_HEIGHT_M, odd_window_frames
 from ..motion import Motion
+from .contacts import foot_speed
 
 PERSIST_RADIUS_M = 0.03  # across-ray distance from where the contact began
 MIN_RAY_SLOPE = np.sin(np.radians(10.0))  # rays flatter than this leave the depth alone
@@ -53,13 +55,16 @@ class PlantedReport:
     max_slide_m: float
 
 
-def _across_ray(points: np.ndarray, camera_centre: np.ndarray, anchor: np.ndarray) -> np.ndarray:
-    """Distances `(N,)` metres of `points (N, 3)` from `anchor (3,)` across the ray from
-    `camera_centre (3,)` through the anchor (the part of the move the image shows)."""
-    ray = anchor - camera_centre
-    ray = ray / np.linalg.norm(ray)
-    d = points - anchor
-    return np.linalg.norm(d - (d @ ray)[:, None] * ray, axis=-1)
+def _carried_forward(said: np.ndarray, ankle: np.ndarray, camera_centre: np.ndarray, radius_m: float) -> np.ndarray:
+    """`(T,)` bool: frames after a contact (`said (T,)`) whose ankle `(T, 3)` has stayed, since
+    the contact's last frame, within `radius_m` across the camera ray through the ankle there."""
+    T = said.shape[0]
+    last = np.maximum.accumulate(np.where(said, np.arange(T), -1))  # latest contact frame so far
+    after = ~said & (last >= 0)
+    anchor = ankle[np.maximum(last, 0)]
+    across = foot_speed(ankle - anchor, anchor - camera_centre, depth_weight=0.0)  # a distance here
+    broken = np.cumsum(after & (across >= radius_m))  # once past the radius, the run is over
+    return after & (broken == broken[np.maximum(last, 0)])
 
 
 def persist_contacts(motion: Motion, camera_centre: np.ndarray, radius_m: float = PERSIST_RADIUS_M,
@@ -70,25 +75,13 @@ def persist_contacts(motion: Motion, camera_centre: np.ndarray, radius_m: float 
     Carried frames get probability 1. Returns the motion and how many (frame, foot) were added."""
     contacts = np.asarray(motion.contacts, dtype=np.float64)
     said = contacts > threshold
-    out = said.copy()
     ankles = motion.positions()[:, _FEET]  # (T, 2, 3)
-    T = ankles.shape[0]
     centre = np.asarray(camera_centre, dtype=np.float64)
+    added = np.zeros_like(said)
     for foot in range(2):
-        for direction in (1, -1):
-            order = range(T) if direction == 1 else range(T - 1, -1, -1)
-            anchor = None
-            for t in order:
-                if said[t, foot]:
-                    anchor = ankles[t, foot]
-                    continue
-                if anchor is None:
-                    continue
-                if _across_ray(ankles[t, foot][None], centre, anchor)[0] < radius_m:
-                    out[t, foot] = True
-                else:
-                    anchor = None
-    added = out & ~said
+        forward = _carried_forward(said[:, foot], ankles[:, foot], centre, radius_m)
+        backward = _carried_forward(said[::-1, foot], ankles[::-1, foot], centre, radius_m)[::-1]
+        added[:, foot] = forward | backward
     return motion.with_(contacts=np.where(added, 1.0, contacts)), int(added.sum())
 
 
@@ -120,8 +113,7 @@ def slide_onto_floor(motion: Motion, camera_centre: np.ndarray, ground_ankle_y: 
     s[have] = np.clip(-error[have] / ray[have, 1], -MAX_DEPTH_CHANGE, MAX_DEPTH_CHANGE)
     frames = np.arange(T)
     s = np.interp(frames, frames[have], s[have])
-    window = max(1, int(round(SMOOTH_S * motion.fps)) | 1)
-    s = uniform_filter1d(s, size=window, mode="nearest")
+    s = uniform_filter1d(s, size=odd_window_frames(SMOOTH_S, motion.fps), mode="nearest")
     s = np.clip(s, -MAX_DEPTH_CHANGE, MAX_DEPTH_CHANGE)
     move = s[:, None] * ray
     moved = np.linalg.norm(move, axis=-1)
