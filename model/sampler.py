@@ -22,6 +22,10 @@ _ROTATED = list(S.ROTATED_JOINTS)
 # the paper's beta = 6 px is read at that working resolution.
 CROP_PIXELS = 256.0
 CROP_MARGIN = 1.3
+# With `SamplerConfig.balance_lengths`, a batch cut to a short clip's length draws from clips up
+# to this many times as long: close enough in length that the short ones get most of the draws.
+# 1.25 was the closest to frame-uniform of 1.25 / 1.5 / 2 on the shared training set.
+LENGTH_NEIGHBOURHOOD = 1.25
 
 
 @dataclass(frozen=True)
@@ -38,6 +42,11 @@ class SamplerConfig:
     # Share of samples that hold one random frame of their window still (standing, balancing,
     # waiting: motion gives no cue then). 0 draws no random number, keeping older streams.
     hold_probability: float = 0.0
+    # Give clips shorter than the drawn window their share of the batches (`Sampler.sample`).
+    # Without it a clip shorter than the window is never drawn: with windows of 60-200 frames
+    # the shared training set's short clips (a quarter of its frames, nearly all of HDM05's
+    # squats, hops, kicks and stances) made 3 % of the samples. False keeps older streams.
+    balance_lengths: bool = True
 
 
 @dataclass(frozen=True)
@@ -99,8 +108,12 @@ class Sampler:
         self.rng.bit_generator.state = state["numpy"]
         self.generator.set_state(state["torch"])
 
-    def _pick(self, frames: int) -> tuple[LibraryClip, int]:
+    def _pick(self, frames: int, pool: np.ndarray | None = None) -> tuple[LibraryClip, int]:
+        """A clip of at least `frames` frames (among `pool`, a boolean mask over the clips, if
+        given), drawn in proportion to its window starts, and a start frame."""
         weights = np.clip(self.lengths - frames + 1, 0, None).astype(np.float64)
+        if pool is not None:
+            weights = np.where(pool, weights, 0.0)
         i = int(self.rng.choice(len(weights), p=weights / weights.sum()))
         start = int(self.rng.integers(0, self.lengths[i] - frames + 1))
         return self.library.clips[i], start
@@ -113,15 +126,37 @@ class Sampler:
             bones = self.bank[self.rng.integers(len(self.bank))].astype(np.float64)
         return bones * self.rng.uniform(*cfg.bone_scale, size=S.NUM_BONES)
 
+    def _balanced_window(self, frames: int) -> tuple[int, np.ndarray | None]:
+        """The batch's window length and clip pool when clip lengths are balanced.
+
+        A reference frame is drawn uniformly over the library. If its clip is at least `frames`
+        long, the batch is drawn as usual (all clips that long). Otherwise the window shrinks
+        to that clip's length and the batch is drawn from the clips of similar length (up to
+        `LENGTH_NEIGHBOURHOOD` times longer), so that short clips are not crowded out by long
+        ones that merely have more window starts. On the shared training set this raises the
+        short clips' share of the samples from 3 % to 18 % (their share of the frames: 23 %),
+        and the mean window falls from 130 to 114 frames."""
+        ref = int(self.rng.choice(len(self.lengths), p=self.lengths / self.lengths.sum()))
+        if self.lengths[ref] >= frames:
+            return frames, None
+        frames = int(self.lengths[ref])
+        return frames, self.lengths <= np.ceil(frames * LENGTH_NEIGHBOURHOOD)
+
     def sample(self, batch_size: int, frames: int | None = None, clean: bool | None = None) -> Batch:
+        """`batch_size` windows of one length: `frames`, or drawn from `config.clip_frames` (and
+        then, with `config.balance_lengths`, shortened to a short clip's length for its share of
+        the batches)."""
         cfg = self.config
+        pool = None
         if frames is None:
             frames = int(self.rng.integers(cfg.clip_frames[0], cfg.clip_frames[1] + 1))
+            if cfg.balance_lengths:
+                frames, pool = self._balanced_window(frames)
         frames = min(frames, int(self.lengths.max()))
         self.last_frames = frames
         parts = []
         for _ in range(batch_size):
-            clip, start = self._pick(frames)
+            clip, start = self._pick(frames, pool)
             parts.append(self._prepare(clip, slice(start, start + frames)))
         return self._assemble(parts, clean)
 

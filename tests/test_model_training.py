@@ -131,6 +131,49 @@ def test_sampler_geometry_is_consistent(library):
     assert torch.all(n.uv[missing] == 0)
 
 
+class _RecordingSampler(Sampler):
+    """A Sampler that notes which clip each sample came from."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.picked: list[str] = []
+
+    def _pick(self, frames, pool=None):
+        clip, start = super()._pick(frames, pool)
+        self.picked.append(clip.name)
+        return clip, start
+
+
+def _batches_by_clip(config: SamplerConfig, batches: int = 400) -> list[tuple[int, set[str]]]:
+    """(window length, names of the clips drawn) per batch, from one 300-frame clip and three
+    40-frame clips (so the short ones hold 120 / 420 of the frames)."""
+    from model.library import MotionLibrary
+    from model.synthetic import walking_clip
+
+    clips = [walking_clip(300, name="long")] + [walking_clip(40, name=f"short{i}") for i in range(3)]
+    sampler = _RecordingSampler(MotionLibrary(tuple(clips)), config, seed=7)
+    out = []
+    for _ in range(batches):
+        sampler.picked.clear()
+        sampler.sample(4, clean=True)
+        out.append((sampler.last_frames, set(sampler.picked)))
+    return out
+
+
+def test_clips_shorter_than_the_window_get_their_share_of_batches():
+    # Without balancing, a 40-frame clip never fits a 60..200-frame window.
+    old = _batches_by_clip(SamplerConfig(balance_lengths=False))
+    assert all(names == {"long"} and 60 <= frames <= 200 for frames, names in old)
+    # With it, a batch is cut to a short clip's length as often as a frame drawn at random
+    # falls in a short clip (120 / 420 = 0.29), and then draws only from clips that short.
+    new = _batches_by_clip(SamplerConfig())
+    short = [(frames, names) for frames, names in new if names != {"long"}]
+    assert 0.2 < len(short) / len(new) < 0.37
+    assert all(frames == 40 and all(n.startswith("short") for n in names) for frames, names in short)
+    assert len(set().union(*(names for _, names in short))) == 3
+    assert all(60 <= frames <= 200 for frames, names in new if names == {"long"})
+
+
 def test_tpose_samples_have_identity_local_rotations(library):
     b = Sampler(library, seed=0).sample_tpose(3, frames=8)
     assert torch.allclose(b.quats[:, :, 1:], Q.qidentity((3, 8, 11)))
