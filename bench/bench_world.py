@@ -16,7 +16,8 @@ Variants (all with the shipped MotioNet weights and the 2D fit):
 
     python bench/bench_world.py --val ../shared/data/mocap/val --cache cache/mocap \\
         [--gravity weights/gravity_default.pt] [--contacts RUN/contacts.pt] [--subjects S ...]
-        [--contact-thresholds 0.5,0.3] [--every N] [--max-clips N] [--noisy] --json bench/results/world.json
+        [--contact-thresholds 0.5,0.3] [--every N] [--max-clips N] [--noisy] [--per-clip] \
+        --json bench/results/world.json
 """
 
 from __future__ import annotations
@@ -48,6 +49,7 @@ def main() -> None:
     ap.add_argument("--every", type=int, default=1, help="take every N-th clip (a spread subset)")
     ap.add_argument("--noisy", action="store_true", help="simulated detector noise instead of clean 2D")
     ap.add_argument("--variants", default="before,gravity,gravity+contacts,oracle")
+    ap.add_argument("--per-clip", action="store_true", help="also each clip's numbers in the JSON")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     lib = build_library([Path(a.val)], cache_dir=Path(a.cache) if a.cache else None)
@@ -66,11 +68,14 @@ def main() -> None:
         pred.contact_net = load_contacts(Path(a.contacts)) if "net-contacts" in variant else None
         pred.rectify = variant.startswith("virtual")
         t0 = time.perf_counter()
+        clips = [] if a.per_clip else None
         m = evaluate_world(lib, pred, clean=not a.noisy, oracle_gravity=variant == "oracle",
                            motion_contacts="+contacts" in variant or variant == "oracle",
-                           keep_planted=not variant.endswith("-planted"))
+                           keep_planted=not variant.endswith("-planted"), per_clip=clips)
         results["variants"][name] = {**m.to_dict(), "seconds": round(time.perf_counter() - t0, 1)}
         print(name, json.dumps(results["variants"][name]), flush=True)
+        if clips is not None:
+            results["variants"][name]["per_clip"] = clips
     if a.json:
         Path(a.json).write_text(json.dumps(results, indent=2) + "\n")
 

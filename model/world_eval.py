@@ -201,18 +201,35 @@ def combine(parts: list[dict]) -> WorldMetrics:
     )
 
 
+def clip_summary(name: str, part: dict) -> dict:
+    """One clip's headline numbers from `clip_world_metrics`'s output: frames, mean torso lean
+    and gravity-aligned MPJPE, world up / pitch / roll error (deg), floor error (mm; NaN when
+    the mocap foot is never down), contact F1 per foot (NaN when neither side has a contact)."""
+    mean = lambda x: float(np.mean(x)) if np.size(x) else float("nan")  # noqa: E731
+    return {"clip": name, "frames": int(len(part["lean"])), "lean_deg": mean(part["lean"]),
+            "gravity_mpjpe_mm": mean(part["gravity_mpjpe"]), "up_error_deg": float(part["up"]),
+            "pitch_error_deg": float(part["pitch"]), "roll_error_deg": float(part["roll"]),
+            "floor_error_mm": mean(part["floor"]), "up_from": part["method"],
+            "contact_f1_right": f1(part["said"][:, 0], part["truth"][:, 0]),
+            "contact_f1_left": f1(part["said"][:, 1], part["truth"][:, 1])}
+
+
 def evaluate_world(library: MotionLibrary, predictor, clean: bool = True, seed: int = 2020,
                    cameras: C.CameraRanges = C.WIDE_CAMERAS, foot_ik: bool = True,
                    oracle_gravity: bool = False, motion_contacts: bool = True, keep_planted: bool = True,
-                   progress: Callable[[int, int], None] | None = None) -> WorldMetrics:
+                   progress: Callable[[int, int], None] | None = None,
+                   per_clip: list[dict] | None = None) -> WorldMetrics:
     """World-frame metrics of `predictor` over every clip of `library`, each seen by one seeded
-    camera of `cameras` (the same cameras for every predictor and run)."""
+    camera of `cameras` (the same cameras for every predictor and run). per_clip: a list that
+    receives each clip's `clip_summary`, to see which clips carry the error."""
     cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0, camera=cameras)
     sampler = Sampler(library, cfg, seed=seed)
     parts = []
     for i, clip in enumerate(library.clips):
         parts.append(clip_world_metrics(sampler.sample_clip(clip, clean=clean), predictor, foot_ik, oracle_gravity,
                                         motion_contacts, keep_planted))
+        if per_clip is not None:
+            per_clip.append(clip_summary(clip.name, parts[-1]))
         if progress:
             progress(i + 1, len(library.clips))
     return combine(parts)

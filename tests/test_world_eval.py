@@ -97,6 +97,42 @@ def test_a_wrong_gravity_shows_as_lean_and_up_error(wide_batch):
     assert m.up_from == {"gravity": 1}
 
 
+def test_per_clip_summaries_agree_with_the_pooled_metrics(wide_batch):
+    """One clip's summary carries the same numbers as the pooled metrics of that clip alone,
+    and `evaluate_world` hands one summary per clip, named, in library order."""
+    from model.world_eval import clip_summary, evaluate_world
+
+    pred = TruthPredictor(wide_batch, tilt_deg=8.0)
+    pred.motion = pred.motion.with_(contacts=np.zeros_like(pred.motion.contacts))
+    part = clip_world_metrics(wide_batch, pred, foot_ik=False)
+    m, one = combine([part]), clip_summary("walk0", part)
+    assert one["lean_deg"] == pytest.approx(m.torso_lean_error_deg)
+    assert one["gravity_mpjpe_mm"] == pytest.approx(m.gravity_mpjpe_mm)
+    assert one["up_error_deg"] == pytest.approx(m.up_error_deg) and 7.0 < one["up_error_deg"] <= 8.0
+    assert one["floor_error_mm"] == pytest.approx(m.floor_error_mm)
+    assert one["contact_f1_right"] == 0.0 and one["frames"] == 90 and one["up_from"] == "gravity"
+
+
+def test_evaluate_world_hands_one_summary_per_clip_in_order(monkeypatch):
+    import model.world_eval as WE
+
+    lib = walking_library(clips=2, frames=40, seed=5)
+    leans = iter([np.full(40, 2.0), np.full(40, 6.0)])
+
+    def canned(batch, predictor, *args):
+        n = batch.uv.shape[1]
+        return {"gravity_mpjpe": np.full(n, 50.0), "lean": next(leans), "pmpjpe": np.full(n, 40.0),
+                "up": 3.0, "pitch": 1.0, "roll": 2.0, "said": np.ones((n, 2), bool),
+                "truth": np.ones((n, 2), bool), "floor": np.full(2 * n, 10.0), "method": "gravity"}
+
+    monkeypatch.setattr(WE, "clip_world_metrics", canned)
+    clips: list[dict] = []
+    pooled = WE.evaluate_world(lib, predictor=None, per_clip=clips)
+    assert [c["clip"] for c in clips] == [c.name for c in lib.clips]
+    assert [c["lean_deg"] for c in clips] == [2.0, 6.0] and pooled.torso_lean_error_deg == pytest.approx(4.0)
+    assert all(c["contact_f1_left"] == 1.0 and c["floor_error_mm"] == 10.0 for c in clips)
+
+
 def test_contact_precision_and_recall_by_hand():
     """Right foot: said 1,1,0,0 against truth 1,0,1,0; left: said 1,0,0,0 against 1,0,0,0.
     Pooled: 2 of 3 said are true (precision 2/3), 2 of 3 true are said (recall 2/3); F1 right
