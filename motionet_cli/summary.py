@@ -94,7 +94,12 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
         how = _GROUND_METHODS.get(method, method)
         if method == "gravity":
             used = getattr(r.world_alignment, "contact_frames_used", 0)
-            how += ", level from the foot contacts" if used else ", level from the lowest ankle (no contacts)"
+            if used:
+                how += ", level from the foot contacts"
+            elif getattr(r.world_alignment, "level_from", None) == "still ankles":
+                how += ", level from where a still foot stands (no contacts)"
+            else:
+                how += ", level from the lowest ankle (no contacts)"
         rows.append(("space", "world, floor at y = 0" + (f" ({how})" if how else "")))
         gravity = getattr(r.world_alignment, "gravity", None)
         if gravity is not None:

@@ -358,6 +358,9 @@ def test_summary_says_where_world_up_came_from():
     report = replace(_result().report, world_alignment=align, contact_report=ContactReport(40, 25))
     rows = dict(summary_rows(_result(report=report)))
     assert rows["space"] == "world, floor at y = 0 (up from the estimated gravity, level from the lowest ankle (no contacts))"
+    still = replace(align, level_from="still ankles")
+    rows_still = dict(summary_rows(_result(report=replace(report, world_alignment=still))))
+    assert rows_still["space"].endswith("level from where a still foot stands (no contacts))")
     assert rows["camera (estimated)"] == "pitch +35.0° (+ looks down), roll +0.0°"
     assert rows["foot contacts"].startswith("40 (frame, foot) from the network, 25 added")
     align = replace(align, contact_frames_used=12, floor_gravity_angle_deg=3.25)

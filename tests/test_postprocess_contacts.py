@@ -124,3 +124,39 @@ def test_a_foot_drifting_along_the_camera_ray_stays_down_and_across_it_does_not(
     assert still_and_down(moving, 30.0, ground, view_axis=np.array([0.0, 0.0, -1.0]))[:, L].all()
     assert not still_and_down(moving, 30.0, ground, view_axis=np.array([1.0, 0.0, 0.0]))[:, L].any()
     assert not still_and_down(moving, 30.0, ground)[:, L].any()  # no camera: counted in full
+
+
+def _ankles_in_front_of_camera(frames: int = 90, fps: float = 30.0) -> np.ndarray:
+    """(T, 2, 3) camera-frame ankles 4 m in front of a level camera (camera up = +Y): the right
+    ankle planted at y = -1.5 m, the left one swinging 0.1-0.3 m above it at 1 m/s."""
+    t = np.arange(frames) / fps
+    right = np.tile([0.1, -1.5, -4.0], (frames, 1))
+    left = np.stack([-0.1 + 0.5 * np.sin(2.0 * t), -1.3 + 0.1 * np.cos(6.0 * t), -4.0 + 0 * t], axis=-1)
+    return np.stack([right, left], axis=1)
+
+
+def test_still_ankle_level_ignores_depth_noise_dips():
+    from model.postprocess.contacts import still_ankle_level
+
+    ankles = _ankles_in_front_of_camera()
+    # A third of a second where the network's depth noise puts the planted ankle 0.25 m lower:
+    # the level stays where the foot stands most of the time.
+    dips = ankles.copy()
+    dips[80:, 0, 1] -= 0.25
+    level = still_ankle_level(dips, np.array([0.0, 1.0, 0.0]), 30.0)
+    assert abs(level - (-1.5)) < 1e-9
+    # The fallback it replaces, the 10th percentile of the lower ankle, sits in the dips.
+    assert np.percentile(dips[:, :, 1].min(axis=1), 10.0) < -1.7
+    # Along a tilted up axis the level is the same point's height along it.
+    up = np.array([0.0, np.cos(0.3), np.sin(0.3)])
+    assert abs(still_ankle_level(ankles, up, 30.0) - ankles[0, 0] @ up) < 1e-9
+
+
+def test_still_ankle_level_needs_a_still_foot():
+    from model.postprocess.contacts import still_ankle_level
+
+    t = np.arange(60) / 30.0
+    running = np.stack([np.stack([2.0 * t, -1.5 + 0 * t, -4.0 + 0 * t], -1)] * 2, axis=1)
+    running[:, 1, 1] += 0.2
+    assert still_ankle_level(running, np.array([0.0, 1.0, 0.0]), 30.0) is None
+    assert still_ankle_level(running[:1], np.array([0.0, 1.0, 0.0]), 30.0) is None

@@ -71,6 +71,32 @@ def foot_speed(velocity: np.ndarray, view_axis: np.ndarray | None,
     return np.sqrt(np.sum(across**2, axis=-1) + (depth_weight * along) ** 2)
 
 
+def still_ankle_level(ankles: np.ndarray, up: np.ndarray, fps: float, min_share: float = 0.1) -> float | None:
+    """The standing ankle level along `up` `(3,)` when no foot contact is known: the median
+    height of the lower ankle over the frames where it is still, or None when it is still in
+    fewer than `min_share` of the frames (or 5).
+
+    ankles: `(T, 2, 3)` metres in the camera frame (camera at the origin), so each ankle's own
+    position is its viewing ray and motion along it counts at `DEPTH_SPEED_WEIGHT`, as in
+    `still_and_down`. Why not the lowest ankles: the network's depth noise puts a few frames'
+    ankles well below the others, and a floor set there leaves the planted feet above the
+    motion rule's 40 mm band (the MotioNet authors' OpenPose example lost two thirds of its
+    contacts that way)."""
+    ankles = np.asarray(ankles, dtype=np.float64)
+    T = ankles.shape[0]
+    if T < 2:
+        return None
+    velocity = np.gradient(ankles, axis=0) * fps
+    speed = uniform_filter1d(foot_speed(velocity, ankles), size=speed_window_frames(fps), axis=0, mode="nearest")
+    height = ankles @ (np.asarray(up, dtype=np.float64) / np.linalg.norm(up))  # (T, 2)
+    lower = np.argmin(height, axis=1)
+    frames = np.arange(T)
+    still = speed[frames, lower] < SPEED_TOLERANCE_MPS
+    if still.sum() < max(5, min_share * T):
+        return None
+    return float(np.median(height[frames, lower][still]))
+
+
 def still_and_down(positions: np.ndarray, fps: float, ground_ankle_y: float,
                    view_axis: np.ndarray | None = None,
                    above_tol: float = ABOVE_TOLERANCE_M, below_tol: float = BELOW_TOLERANCE_M,

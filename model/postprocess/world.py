@@ -20,6 +20,7 @@ from .. import quaternion as Q
 from .. import skeleton as S
 from ..gravity import GravityEstimate, angle_deg
 from ..motion import Motion, transform_motion
+from .contacts import still_ankle_level
 from .foot_ik import rotations_between
 
 GroundMethod = Literal["plane", "line", "gravity", "camera_up", "identity"]
@@ -66,6 +67,8 @@ class WorldAlignment:
     gravity: the clip's gravity estimate in the camera frame, when there was one.
     floor_gravity_angle_deg: angle between the contact floor's normal and the gravity estimate
         (NaN when either is missing).
+    level_from: what set the floor's level: "contacts" (the ankles in contact), "still ankles"
+        (no contacts: where the lower ankle stands while still) or "lowest ankles" (neither).
     """
 
     rotation: np.ndarray
@@ -75,6 +78,7 @@ class WorldAlignment:
     contact_frames_used: int
     gravity: GravityEstimate | None = None
     floor_gravity_angle_deg: float = float("nan")
+    level_from: str = "contacts"
 
     @staticmethod
     def identity() -> "WorldAlignment":
@@ -91,6 +95,7 @@ class WorldAlignment:
             "up_from": self.ground_method,
             "ground_normal_camera": [round(float(x), 6) for x in self.ground_normal],
             "contact_samples_used": int(self.contact_frames_used),
+            "level_from": self.level_from,
             "gravity": None if self.gravity is None else {
                 k: (round(v, 4) if isinstance(v, float) else [round(x, 6) for x in v])
                 for k, v in self.gravity.to_dict().items()},
@@ -215,7 +220,8 @@ def to_world(
         roll; `WorldAlignment.ground_method` says which evidence was used.
     (b) Y = 0 lies `skeleton.ANKLE_HEIGHT_FRACTION * stature` below the mean contact ankle
         height (the ankle centre sits above the sole). With no contacts at all, the ankle level
-        is the 10th percentile over frames of the lower ankle.
+        is where the lower ankle stands while it is still (`contacts.still_ankle_level`), and
+        the 10th percentile over frames of the lower ankle when it is never still for long.
     (c) A yaw about Y turns the body's forward direction at frame 0 onto +Z.
     (d) The root at frame 0 goes to X = Z = 0.
     """
@@ -273,8 +279,11 @@ def to_world_shared(
     if len(motions) > 1 and used:
         # The floor is the lowest level anyone stands on (someone on a box stands above it).
         ankle_level = min([ankle_level] + [float(np.median(c @ normal)) for c in contacts[1:] if len(c)])
+    level_from = "contacts"
     if used == 0:
-        ankle_level = float(np.percentile((ankles[0] @ normal).min(axis=1), 10.0))
+        still = still_ankle_level(ankles[0], normal, first.fps)
+        level_from = "still ankles" if still is not None else "lowest ankles"
+        ankle_level = still if still is not None else float(np.percentile((ankles[0] @ normal).min(axis=1), 10.0))
     floor = ankle_level - standing_ankle_height(first.bones)
 
     level = rotations_between(normal[None], np.array([[0.0, 1.0, 0.0]]))[0]
@@ -287,7 +296,7 @@ def to_world_shared(
     align = WorldAlignment(
         rotation=Q.from_scipy(Rotation.concatenate([rot]), ()), translation=translation,
         ground_normal=normal, ground_method=method, contact_frames_used=used,
-        gravity=gravity, floor_gravity_angle_deg=agreement,
+        gravity=gravity, floor_gravity_angle_deg=agreement, level_from=level_from,
     )
     return out, align
 
