@@ -44,8 +44,8 @@ class SamplerConfig:
     hold_probability: float = 0.0
     # Give clips shorter than the drawn window their share of the batches (`Sampler.sample`).
     # Without it a clip shorter than the window is never drawn: with windows of 60-200 frames
-    # the shared training set's short clips (a quarter of its frames, nearly all of HDM05's
-    # squats, hops, kicks and stances) made 3 % of the samples. False keeps older streams.
+    # HDM05's short clips in the shared training set (23 % of its frames: squats, hops, kicks,
+    # lie-downs) made 3 % of the samples. False keeps older streams.
     balance_lengths: bool = True
 
 
@@ -133,9 +133,9 @@ class Sampler:
         long, the batch is drawn as usual (all clips that long). Otherwise the window shrinks
         to that clip's length and the batch is drawn from the clips of similar length (up to
         `LENGTH_NEIGHBOURHOOD` times longer), so that short clips are not crowded out by long
-        ones that merely have more window starts. On the shared training set this raises the
-        short clips' share of the samples from 3 % to 18 % (their share of the frames: 23 %),
-        and the mean window falls from 130 to 114 frames."""
+        ones that merely have more window starts. On the shared training set this raises HDM05's
+        share of the samples from 3 % to 19 % (its share of the frames: 23 %), and the mean
+        window falls from 129 to 112 frames."""
         ref = int(self.rng.choice(len(self.lengths), p=self.lengths / self.lengths.sum()))
         if self.lengths[ref] >= frames:
             return frames, None
