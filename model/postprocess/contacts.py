@@ -71,6 +71,13 @@ def foot_speed(velocity: np.ndarray, view_axis: np.ndarray | None,
     return np.sqrt(np.sum(across**2, axis=-1) + (depth_weight * along) ** 2)
 
 
+def mean_foot_speed(feet: np.ndarray, fps: float, view_axis: np.ndarray | None) -> np.ndarray:
+    """`(T, 2)` m/s: the speed (`foot_speed`) of ankles `(T, 2, 3)` metres (T >= 2), averaged
+    over a centred window of `speed_window_frames(fps)`: the motion rule's stillness measure."""
+    speed = foot_speed(np.gradient(feet, 1.0 / fps, axis=0), view_axis)
+    return uniform_filter1d(speed, size=speed_window_frames(fps), axis=0, mode="nearest")
+
+
 def still_ankle_level(ankles: np.ndarray, up: np.ndarray, fps: float, min_share: float = 0.1) -> float | None:
     """The standing ankle level along `up` `(3,)` when no foot contact is known: the median
     height of the lower ankle over the frames where it is still, or None when it is still in
@@ -86,8 +93,7 @@ def still_ankle_level(ankles: np.ndarray, up: np.ndarray, fps: float, min_share:
     T = ankles.shape[0]
     if T < 2:
         return None
-    velocity = np.gradient(ankles, axis=0) * fps
-    speed = uniform_filter1d(foot_speed(velocity, ankles), size=speed_window_frames(fps), axis=0, mode="nearest")
+    speed = mean_foot_speed(ankles, fps, ankles)
     height = ankles @ (np.asarray(up, dtype=np.float64) / np.linalg.norm(up))  # (T, 2)
     lower = np.argmin(height, axis=1)
     frames = np.arange(T)
@@ -111,9 +117,7 @@ def still_and_down(positions: np.ndarray, fps: float, ground_ankle_y: float,
     near = (rise > -below_tol) & (rise < above_tol)
     if T < 2:
         return near
-    speed = foot_speed(np.gradient(feet, 1.0 / fps, axis=0), view_axis)
-    window = speed_window_frames(fps)
-    return near & (uniform_filter1d(speed, size=window, axis=0, mode="nearest") < speed_tol)
+    return near & (mean_foot_speed(feet, fps, view_axis) < speed_tol)
 
 
 def add_motion_contacts(motion: Motion, ground_ankle_y: float, view_axis: np.ndarray | None = None,

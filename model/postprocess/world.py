@@ -282,8 +282,10 @@ def to_world_shared(
     level_from = "contacts"
     if used == 0:
         still = still_ankle_level(ankles[0], normal, first.fps)
-        level_from = "still ankles" if still is not None else "lowest ankles"
-        ankle_level = still if still is not None else float(np.percentile((ankles[0] @ normal).min(axis=1), 10.0))
+        if still is not None:
+            ankle_level, level_from = still, "still ankles"
+        else:
+            ankle_level, level_from = float(np.percentile((ankles[0] @ normal).min(axis=1), 10.0)), "lowest ankles"
     floor = ankle_level - standing_ankle_height(first.bones)
 
     level = rotations_between(normal[None], np.array([[0.0, 1.0, 0.0]]))[0]
