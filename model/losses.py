@@ -96,9 +96,3 @@ def lsgan_generator(fake_scores: torch.Tensor) -> torch.Tensor:
 
 def lsgan_discriminator(real_scores: torch.Tensor, fake_scores: torch.Tensor) -> torch.Tensor:
     return 0.5 * (((real_scores - 1.0) ** 2).mean() + (fake_scores**2).mean())
-
-
-def mpjpe_units(bones: torch.Tensor, quats: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Per-sample mean joint error `(B,)` of root-relative FK positions, skeleton units."""
-    return (root_relative_positions(bones, quats) - target).norm(dim=-1).mean(dim=(1, 2))
-

@@ -11,7 +11,7 @@ import random
 import time
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Protocol
+from typing import Protocol, Sequence
 
 import numpy as np
 import torch
@@ -189,15 +189,28 @@ def compute_feature_stats(net: MotioNet, sampler: Sampler, batches: int = 24, ba
     net.norm.std.copy_(var.sqrt().clamp_min(1e-3)[:, None])
 
 
-def val_mpjpe_mm(net: nn.Module, batch: Batch) -> float:
-    """Root-relative MPJPE in mm with the predicted skeleton rescaled to the true stature."""
+# What best_val_mpjpe_mm measures: every validation clip whole (`Trainer._make_val_batches`).
+# Checkpoints without it scored 64 windows of 120 frames, a different number.
+VAL_METRIC = "whole clips"
+
+
+def val_mpjpe_mm(net: nn.Module, batches: Batch | Sequence[Batch]) -> float:
+    """Root-relative MPJPE in mm with the predicted skeleton rescaled to the true stature, over
+    every frame of `batches` (one batch, or a list of them such as one per whole clip: the
+    frames are pooled, so a long clip weighs by its length)."""
+    batches = [batches] if isinstance(batches, Batch) else list(batches)
     net.eval()
+    total, frames = 0.0, 0
     with torch.no_grad():
-        bones, quats, _, _ = net(batch.uv, batch.confidence)
-        ratio = torch.tensor([S.stature(t.numpy()) / S.stature(p.numpy()) for t, p in zip(batch.bones, bones)])
-        err = L.mpjpe_units(bones * ratio[:, None], quats, batch.positions)
+        for batch in batches:
+            bones, quats, _, _ = net(batch.uv, batch.confidence)
+            ratio = torch.tensor([S.stature(t.numpy()) / S.stature(p.numpy()) for t, p in zip(batch.bones, bones)])
+            joints = L.root_relative_positions(bones * ratio[:, None], quats)
+            err = (joints - batch.positions).norm(dim=-1).mean(dim=-1)  # (B, T) skeleton units
+            total += float((err * batch.metres_per_unit[:, None]).sum()) * 1000.0
+            frames += err.numel()
     net.train()
-    return float((err * batch.metres_per_unit).mean() * 1000.0)
+    return total / max(frames, 1)
 
 
 class Trainer:
@@ -254,14 +267,18 @@ class Trainer:
         self._segment_start: float | None = None
         self.best_val: float | None = None
         self.history: list[dict] = []
-        self.val_batch = self._make_val_batch() if self.val_library is not None else None
+        self.val_batches = self._make_val_batches() if self.val_library is not None else None
 
     # ------------------------------------------------------------ state
-    def _make_val_batch(self) -> Batch:
-        """A fixed set of validation windows: clean 2D, seeded cameras, the performers' own skeletons."""
+    def _make_val_batches(self) -> list[Batch]:
+        """Every validation clip whole, once: clean 2D, one seeded camera per clip, the
+        performers' own skeletons. Whole clips, because a fixed-length window (it was 120
+        frames) can only come from clips at least that long: on the shared validation split
+        that left 4 of the 57 clips, none of the short squats and lie-downs that carry the
+        error, to choose best.pt by."""
         cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0)
-        frames = min(120, max(c.num_frames for c in self.val_library.clips))
-        return Sampler(self.val_library, cfg, seed=12345).sample(64, frames=frames, clean=True)
+        sampler = Sampler(self.val_library, cfg, seed=12345)
+        return [sampler.sample_clip(clip, clean=True) for clip in self.val_library.clips]
 
     def state(self) -> dict:
         return {
@@ -279,6 +296,7 @@ class Trainer:
             "elapsed_seconds": self._elapsed_now(),
             "world_size": self.world,
             "best_val_mpjpe_mm": self.best_val,
+            "val_metric": VAL_METRIC,
             "history": self.history,
             "sampler": self.sampler.state_dict(),
             "torch_rng": torch.get_rng_state(),
@@ -296,7 +314,8 @@ class Trainer:
         self.opt_g.load_state_dict(obj["opt_g"])
         self.opt_d.load_state_dict(obj["opt_d"])
         self.step = int(obj["step"])
-        self.best_val = obj.get("best_val_mpjpe_mm")
+        # A best score from another validation measure cannot be compared with this one's.
+        self.best_val = obj.get("best_val_mpjpe_mm") if obj.get("val_metric") == VAL_METRIC else None
         self.history = list(obj.get("history", []))
         # (files from before the time-driven schedule: the epochs' own wall times)
         self.elapsed_before = self.elapsed = float(obj.get("elapsed_seconds", sum(h["seconds"] for h in self.history)))
@@ -533,8 +552,8 @@ class Trainer:
         epoch = self.step // self.steps_per_epoch
         mean = StepLosses(**{f.name: float(np.mean([getattr(l, f.name) for l in losses])) for f in fields(StepLosses)})
         val = None
-        if self.val_batch is not None and (epoch % self.cfg.val_every == 0 or final):
-            val = val_mpjpe_mm(self.inference_net(), self.val_batch)
+        if self.val_batches is not None and (epoch % self.cfg.val_every == 0 or final):
+            val = val_mpjpe_mm(self.inference_net(), self.val_batches)
             if self.best_val is None or val < self.best_val:
                 self.best_val = val
                 self.save("best.pt")

@@ -179,6 +179,38 @@ def test_tpose_samples_have_identity_local_rotations(library):
     assert torch.allclose(b.quats[:, :, 1:], Q.qidentity((3, 8, 11)))
 
 
+def test_validation_scores_every_clip_whole_weighted_by_its_frames(tmp_path, library):
+    from model.library import MotionLibrary
+    from model.synthetic import walking_clip
+    from model.train import val_mpjpe_mm
+
+    # 40- and 90-frame clips could never fill the old 120-frame validation window.
+    val = MotionLibrary(tuple(walking_clip(n, name=f"v{n}") for n in (40, 90, 300)))
+    trainer = Trainer(TrainConfig(data=(), out=str(tmp_path), epochs=1, **SMALL), library=library, val_library=val)
+    batches = trainer.val_batches
+    assert [b.positions.shape[:2] for b in batches] == [(1, 40), (1, 90), (1, 300)]
+    # Pooled over frames: the 300-frame clip weighs 300 / 430, by hand from each clip's score.
+    each = [val_mpjpe_mm(trainer.net, [b]) for b in batches]
+    assert len(set(each)) == 3
+    assert val_mpjpe_mm(trainer.net, batches) == pytest.approx(np.dot(each, [40, 90, 300]) / 430, rel=1e-6)
+    assert val_mpjpe_mm(trainer.net, batches[1]) == pytest.approx(each[1])
+
+
+def test_a_best_score_of_another_validation_measure_is_not_carried_into_a_resume(tmp_path, library):
+    cfg = TrainConfig(data=(), out=str(tmp_path), epochs=1, **SMALL)
+    trainer = Trainer(cfg, library=library, val_library=library)
+    trainer.fit()
+    obj = CK.load_dict(tmp_path / "last.pt")
+    assert obj["val_metric"] == "whole clips" and obj["best_val_mpjpe_mm"] is not None
+    fresh = Trainer(cfg, library=library, val_library=library)
+    fresh.load(obj)
+    assert fresh.best_val == obj["best_val_mpjpe_mm"]
+    del obj["val_metric"]  # a checkpoint from before: its best came from 120-frame windows
+    older = Trainer(cfg, library=library, val_library=library)
+    older.load(obj)
+    assert older.best_val is None
+
+
 @pytest.mark.parametrize("precision", ["fp32", "bf16"])
 def test_training_reduces_loss_on_a_tiny_library(tmp_path, library, precision):
     torch.manual_seed(0)
