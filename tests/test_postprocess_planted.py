@@ -148,3 +148,28 @@ def test_keep_planted_keeps_the_motions_own_contacts():
     # and the root's differ by ~10 degrees), so the contacts are carried and the slide fixes all
     assert report.contacts_carried > 0 and report.frames_slid == T
     assert np.abs(out.positions()[:, list(S.FEET), 1] - standing_ankle_height(BONES)).max() < HEIGHT_DEADBAND_M + 0.02
+
+
+def test_feet_the_slide_puts_back_on_the_floor_are_read_as_contacts():
+    """A standing figure lifted ~20 cm along the high camera's ray, with the network's contacts
+    in its first 3 frames only: before the slide its ankles are above the motion rule's 40 mm
+    band, so only the slid motion shows the feet still on the floor, and every frame of both
+    feet ends in contact (the report counts the ones the motion added)."""
+    from model.postprocess.contacts import ABOVE_TOLERANCE_M, still_and_down
+    from model.postprocess.feet import plant_feet
+
+    truth = standing(contacts=0.0)
+    contacts = np.zeros((T, 2))
+    contacts[:3] = 1.0
+    ray = truth.root_positions - HIGH_CAMERA
+    lifted = truth.with_(root_positions=HIGH_CAMERA + 0.9 * ray, contacts=contacts)
+    ground = standing_ankle_height(BONES)
+    view = ray[0] / np.linalg.norm(ray[0])
+    assert not still_and_down(lifted.positions(), 30.0, ground, view).any()  # the rule alone sees none
+    assert (lifted.positions()[:, list(S.FEET), 1] - ground).min() > ABOVE_TOLERANCE_M
+    feet = plant_feet(lifted, pin=False, view_axis=view, camera_centre=HIGH_CAMERA)
+    assert (feet.motion.contacts > 0.5).all()
+    assert feet.contact_report.from_network == 6 and feet.contact_report.added_from_motion == 2 * T - 6
+    # without the camera centre there is no slide, and the lifted feet stay without contact
+    unslid = plant_feet(lifted, pin=False, view_axis=view)
+    assert (unslid.motion.contacts > 0.5).sum() == 6

@@ -35,7 +35,8 @@ def plant_feet(motion: Motion, on_floor: bool = True, motion_contacts: bool = Tr
     which the motion rule discounts the ankles' speed; None counts every direction.
     camera_centre `(3,)`: the camera's position in that frame (`WorldAlignment.translation`);
     given, contacts are carried while the image shows the foot unmoved and the body is slid
-    along its camera ray onto the floor (`planted.keep_planted`) before foot IK."""
+    along its camera ray onto the floor (`planted.keep_planted`), the motion's contacts are
+    read once more on the slid motion, and then foot IK runs."""
     ground_y = standing_ankle_height(motion.bones) if on_floor else None
     contact_report = None
     if on_floor and motion_contacts:
@@ -43,6 +44,15 @@ def plant_feet(motion: Motion, on_floor: bool = True, motion_contacts: bool = Tr
     planted_report = None
     if on_floor and camera_centre is not None:
         motion, planted_report = keep_planted(motion, camera_centre, ground_y)
+        if motion_contacts:
+            # The slide has just put feet that depth error had lifted back on the floor: read
+            # the motion's contacts again, so those feet are pinned too. On training subjects
+            # (CMU 02, HDM05 bk and dg; bench/RESULTS.md section 13) contact F1 rose by
+            # 0.006-0.009 per foot, clean and noisy, recall 0.90 -> 0.94, floor error by
+            # 0.5-0.8 mm, for 0.2 mm of gravity-aligned MPJPE.
+            motion, again = add_motion_contacts(motion, ground_y, view_axis)
+            contact_report = ContactReport(contact_report.from_network,
+                                           contact_report.added_from_motion + again.added_from_motion)
     ik_report = None
     if pin:
         motion, ik_report = foot_ik(motion, ground_y=ground_y)
