@@ -33,9 +33,9 @@ def detect(video: Path, stride: int):
     from detectors import stride as ST
     from detectors.blazepose import BlazePoseDetector
     from detectors.video import iter_frames
-    from motionet_cli import pipeline as P
+    from motionet_cli import plan as PL
 
-    info = P.check_video(video)
+    info = PL.check_video(video)
     t0 = time.perf_counter()
     kp = ST.detect_strided(BlazePoseDetector(), iter_frames(video), info, stride)  # as run_video does
     return kp, time.perf_counter() - t0

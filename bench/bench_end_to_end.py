@@ -50,9 +50,10 @@ TARGET_RATIO = 1.15
 def child_detector(video: Path, threads: int) -> dict:
     from detectors.video import iter_frames
     from motionet_cli import pipeline as P
+    from motionet_cli import plan as PL
 
     P.set_threads(threads)
-    info = P.check_video(video)
+    info = PL.check_video(video)
     detector = P.make_detector(P.DetectorOptions())
     t0 = time.perf_counter()
     kp = detector.detect(iter_frames(video), info)
@@ -77,11 +78,12 @@ def child_decode(video: Path, threads: int) -> dict:
 def child_pipeline(video: Path, threads: int, weights: Path, out_dir: Path) -> dict:
     """The `motionet video` steps, in-process, returning the pipeline's own StageTimings."""
     from motionet_cli import pipeline as P
+    from motionet_cli import plan as PL
     from motionet_cli.progress import Reporter
 
     P.set_threads(threads)
-    info = P.check_video(video)
-    (job,) = P.plan_jobs([video], [str(out_dir / "pipeline.bvh")])
+    info = PL.check_video(video)
+    (job,) = PL.plan_jobs([video], [str(out_dir / "pipeline.bvh")])
     detector = P.make_detector(P.DetectorOptions())
     t0 = time.perf_counter()
     predictor = P.load_predictor(weights)

@@ -88,6 +88,7 @@ def child_keypoints(minutes: float, threads: int, weights: Path, out_dir: Path) 
     from model.keypoints import Keypoints2D
     from detectors.openpose_json import read_openpose_dir
     from motionet_cli import pipeline as P
+    from motionet_cli import plan as PL
     from motionet_cli.progress import Reporter
 
     P.set_threads(threads)
@@ -100,7 +101,7 @@ def child_keypoints(minutes: float, threads: int, weights: Path, out_dir: Path) 
 
     before = common.peak_rss_mb_self()
     t0 = time.perf_counter()
-    (job,) = P.plan_jobs([Path("long.json")], [str(out_dir / f"kp_{minutes:g}min.bvh")])
+    (job,) = PL.plan_jobs([Path("long.json")], [str(out_dir / f"kp_{minutes:g}min.bvh")])
     motion, _, net_s, post_s = P.estimate_motion(kp, predictor, P.PipelineOptions(), Reporter())
     t1 = time.perf_counter()
     (path,) = P.write_outputs(motion, job.outputs, "cm")

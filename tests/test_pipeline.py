@@ -14,6 +14,7 @@ from rich.console import Console
 from test_cli_fakes import BONES, FakePredictor, fake_keypoints
 
 import motionet_cli.pipeline as P
+import motionet_cli.plan as PL
 from model import skeleton as S
 from model.errors import InputError
 from motionet_cli.errors import CliError, PipelineError, report_exception
@@ -25,7 +26,7 @@ from motionet_cli.summary import summary_rows
 
 def test_folder_output_gives_stem_bvh_per_input(tmp_path):
     out = f"{tmp_path}/out/"  # does not exist yet: created at export time
-    jobs = P.plan_jobs([Path("clips/a.mp4"), Path("b.mov")], [out], keypoints_dir=tmp_path / "kp")
+    jobs = PL.plan_jobs([Path("clips/a.mp4"), Path("b.mov")], [out], keypoints_dir=tmp_path / "kp")
     assert [j.outputs for j in jobs] == [(tmp_path / "out" / "a.bvh",), (tmp_path / "out" / "b.bvh",)]
     assert [j.keypoints_dir for j in jobs] == [tmp_path / "kp" / "a", tmp_path / "kp" / "b"]
     assert not (tmp_path / "out").exists()
@@ -33,13 +34,13 @@ def test_folder_output_gives_stem_bvh_per_input(tmp_path):
 
 def test_existing_folder_without_slash_is_a_folder(tmp_path):
     (tmp_path / "out").mkdir()
-    (job,) = P.plan_jobs([Path("x/clip.mp4")], [str(tmp_path / "out"), str(tmp_path / "clip.glb")])
+    (job,) = PL.plan_jobs([Path("x/clip.mp4")], [str(tmp_path / "out"), str(tmp_path / "clip.glb")])
     assert job.outputs == (tmp_path / "out" / "clip.bvh", tmp_path / "clip.glb")
     assert job.keypoints_dir is None
 
 
 def test_suffix_check_is_case_insensitive(tmp_path):
-    (job,) = P.plan_jobs([Path("a.mp4")], [str(tmp_path / "A.BVH")])
+    (job,) = PL.plan_jobs([Path("a.mp4")], [str(tmp_path / "A.BVH")])
     assert job.outputs == (tmp_path / "A.BVH",)
 
 
@@ -57,43 +58,43 @@ def test_suffix_check_is_case_insensitive(tmp_path):
 )
 def test_plan_jobs_errors(tmp_path, inputs, outputs, message):
     with pytest.raises(CliError, match=message.replace("(", r"\(").replace(")", r"\)")):
-        P.plan_jobs([Path(i.format(t=tmp_path)) for i in inputs], [o.format(t=tmp_path) for o in outputs])
+        PL.plan_jobs([Path(i.format(t=tmp_path)) for i in inputs], [o.format(t=tmp_path) for o in outputs])
 
 
 def test_output_under_a_file_is_refused(tmp_path):
     blocker = tmp_path / "file.txt"
     blocker.write_text("x")
     with pytest.raises(CliError) as e:
-        P.plan_jobs([Path("a.mp4")], [f"{blocker}/sub/"])
+        PL.plan_jobs([Path("a.mp4")], [f"{blocker}/sub/"])
     assert str(blocker) in str(e.value)
 
 
 def test_save_keypoints_folder_must_be_new_or_empty(tmp_path):
     (tmp_path / "kp").mkdir()
-    P.plan_jobs([Path("a.mp4")], [str(tmp_path / "a.bvh")], keypoints_dir=tmp_path / "kp")  # empty: fine
+    PL.plan_jobs([Path("a.mp4")], [str(tmp_path / "a.bvh")], keypoints_dir=tmp_path / "kp")  # empty: fine
     (tmp_path / "kp" / "x_000000000000_keypoints.json").write_text("{}")
     with pytest.raises(CliError, match="not empty"):
-        P.plan_jobs([Path("a.mp4")], [str(tmp_path / "a.bvh")], keypoints_dir=tmp_path / "kp")
+        PL.plan_jobs([Path("a.mp4")], [str(tmp_path / "a.bvh")], keypoints_dir=tmp_path / "kp")
 
 
 def test_parse_image_size():
-    assert P.parse_image_size("1920x1080") == (1920, 1080)
-    assert P.parse_image_size("640X480") == (640, 480)
+    assert PL.parse_image_size("1920x1080") == (1920, 1080)
+    assert PL.parse_image_size("640X480") == (640, 480)
     for bad in ("1920", "axb", "0x10", "1920x1080x3"):
         with pytest.raises(CliError):
-            P.parse_image_size(bad)
+            PL.parse_image_size(bad)
 
 
 def test_check_video_and_keypoints_dir(tmp_path):
     with pytest.raises(CliError, match="no such file"):
-        P.check_video(tmp_path / "none.mp4")
+        PL.check_video(tmp_path / "none.mp4")
     with pytest.raises(CliError, match="folder"):
-        P.check_video(tmp_path)
+        PL.check_video(tmp_path)
     with pytest.raises(CliError, match="no such folder"):
-        P.check_keypoints_dir(tmp_path / "none")
+        PL.check_keypoints_dir(tmp_path / "none")
     (tmp_path / "f.json").write_text("{}")
     with pytest.raises(CliError, match="not a folder"):
-        P.check_keypoints_dir(tmp_path / "f.json")
+        PL.check_keypoints_dir(tmp_path / "f.json")
 
 
 # ---------------------------------------------------------------------------- resolution

@@ -120,6 +120,7 @@ def keypoints(
     and detection.
     """
     from .. import pipeline as P
+    from .. import plan as PL
 
     quiet, debug = effective_flags(quiet, debug)
     edits = ExportEdits(start_s=start, end_s=end, fps=output_fps, in_place=in_place, tpose_frame=tpose_frame,
@@ -127,12 +128,12 @@ def keypoints(
     options = pipeline_options(height, focal, units, foot_ik, camera_space, edits)
     if not fps > 0:
         raise CliError(f"--fps must be positive, got {fps:g}")
-    size = P.parse_image_size(image_size) if image_size is not None else None
+    size = PL.parse_image_size(image_size) if image_size is not None else None
     check_person(person)
     check_threads(threads)
     check_input_file(weights, "--weights")
-    P.check_keypoints_dir(folder)
-    jobs = P.plan_jobs([folder], output, stem_of=lambda p: Path(p).resolve().name, preview=preview, plots_dir=plots)
+    PL.check_keypoints_dir(folder)
+    jobs = PL.plan_jobs([folder], output, stem_of=lambda p: Path(p).resolve().name, preview=preview, plots_dir=plots)
     P.set_threads(threads)
 
     kopts = P.KeypointsOptions(fps=fps, image_size=size, person=person, layout=None if layout is None else layout.value)
@@ -141,7 +142,7 @@ def keypoints(
     kp = P.read_keypoints(folder, kopts)
     read_s = time.perf_counter() - t0
 
-    def run_one(job: P.Job, predictor: P.Predictor, reporter: Reporter) -> P.PipelineResult:
+    def run_one(job: PL.Job, predictor: P.Predictor, reporter: Reporter) -> P.PipelineResult:
         return P.run_keypoints(job, kp, read_s, predictor, kopts, options, reporter)
 
     run_jobs(jobs, run_one, weights, quiet, refine)

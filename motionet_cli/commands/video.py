@@ -174,6 +174,7 @@ def video(
     Detects the person's 2D keypoints in every frame, lifts them to 3D joint rotations with MotioNet, stands the motion on the floor, pins the feet and writes each [bold]-o[/] output.
     """
     from .. import pipeline as P
+    from .. import plan as PL
 
     quiet, debug = effective_flags(quiet, debug)
     # Cheap checks first: option values, then inputs, then every output path.
@@ -198,10 +199,10 @@ def video(
         raise CliError("--choose-every sets the choose pass of --choose-first or --person all; pass one of them")
     check_input_file(detector_model, "--detector-model")
     check_input_file(weights, "--weights")
-    infos = [P.check_video(p) for p in inputs]
+    infos = [PL.check_video(p) for p in inputs]
     for info in infos:  # the container's length, before minutes of detection (again on the frames read)
         P.check_clip_edits(edits, int(getattr(info, "frame_count", 0) or 0), float(info.fps), info.path)
-    jobs = P.plan_jobs(inputs, output, keypoints_dir=save_keypoints, preview=preview, plots_dir=plots)
+    jobs = PL.plan_jobs(inputs, output, keypoints_dir=save_keypoints, preview=preview, plots_dir=plots)
     P.set_threads(threads)
 
     det = P.DetectorOptions(name=detector.value, model_path=detector_model, person=rank, detect_fps=detect_fps,
@@ -209,7 +210,7 @@ def video(
                              choose_every=choose_every)
     prepared = {job.input: (info, P.make_detector(det)) for job, info in zip(jobs, infos, strict=True)}
 
-    def run_one(job: P.Job, predictor: P.Predictor, reporter: Reporter) -> P.PipelineResult:
+    def run_one(job: PL.Job, predictor: P.Predictor, reporter: Reporter) -> P.PipelineResult:
         info, made = prepared[job.input]
         if every_person:
             return P.run_video_people(job, info, made, predictor, options, reporter, det.detect_fps)

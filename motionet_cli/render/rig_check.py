@@ -7,7 +7,6 @@ from __future__ import annotations
 import io
 from pathlib import Path
 
-import numpy as np
 
 from model import skeleton as S
 from model.atomic import write_bytes_atomic
