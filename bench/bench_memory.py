@@ -89,6 +89,7 @@ def child_keypoints(minutes: float, threads: int, weights: Path, out_dir: Path) 
     from detectors.openpose_json import read_openpose_dir
     from motionet_cli import pipeline as P
     from motionet_cli import plan as PL
+    from motionet_cli.outputs import write_outputs
     from motionet_cli.progress import Reporter
 
     P.set_threads(threads)
@@ -104,7 +105,7 @@ def child_keypoints(minutes: float, threads: int, weights: Path, out_dir: Path) 
     (job,) = PL.plan_jobs([Path("long.json")], [str(out_dir / f"kp_{minutes:g}min.bvh")])
     motion, _, net_s, post_s = P.estimate_motion(kp, predictor, P.PipelineOptions(), Reporter())
     t1 = time.perf_counter()
-    (path,) = P.write_outputs(motion, job.outputs, "cm")
+    (path,) = write_outputs(motion, job.outputs, "cm")
     export_s = time.perf_counter() - t1
     return {"frames": n, "peak_before_mb": before, "peak_mb": common.peak_rss_mb_self(), "network_s": net_s,
             "postprocess_s": post_s, "export_s": export_s, "total_s": time.perf_counter() - t0,

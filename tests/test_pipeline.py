@@ -14,6 +14,7 @@ from rich.console import Console
 from test_cli_fakes import BONES, FakePredictor, fake_keypoints
 
 import motionet_cli.pipeline as P
+import motionet_cli.outputs as O
 import motionet_cli.plan as PL
 from model import skeleton as S
 from model.errors import InputError
@@ -231,7 +232,7 @@ def _motion(T=6):
 
 def test_write_outputs_moves_sidecars_and_overwrites(tmp_path):
     (tmp_path / "a.bvh").write_text("old")
-    written = P.write_outputs(_motion(), [tmp_path / "a.bvh", tmp_path / "a.npz"], "cm")
+    written = O.write_outputs(_motion(), [tmp_path / "a.bvh", tmp_path / "a.npz"], "cm")
     assert written == (tmp_path / "a.bvh", tmp_path / "a.npz", tmp_path / "a.json")
     assert (tmp_path / "a.bvh").read_text().startswith("HIERARCHY")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.bvh", "a.json", "a.npz"]
@@ -249,7 +250,7 @@ def test_write_outputs_is_all_or_nothing(tmp_path, monkeypatch):
 
     monkeypatch.setattr(export, "export_motion", fail_on_glb)
     with pytest.raises(OSError, match="disk full"):
-        P.write_outputs(_motion(), [tmp_path / "a.bvh", tmp_path / "a.npz", tmp_path / "a.glb"], "cm")
+        O.write_outputs(_motion(), [tmp_path / "a.bvh", tmp_path / "a.npz", tmp_path / "a.glb"], "cm")
     assert list(tmp_path.iterdir()) == []
 
 
@@ -257,7 +258,7 @@ def test_write_outputs_with_keypoints(tmp_path):
     from detectors.openpose_json import write_openpose_dir
 
     kp = fake_keypoints(5)
-    written = P.write_outputs(_motion(5), [tmp_path / "a.bvh"], "m", kp, tmp_path / "kp", "clip")
+    written = O.write_outputs(_motion(5), [tmp_path / "a.bvh"], "m", kp, tmp_path / "kp", "clip")
     assert written == (tmp_path / "a.bvh",)
     names = sorted(p.name for p in (tmp_path / "kp").iterdir())
     assert names == [f"clip_{i:012d}_keypoints.json" for i in range(5)]
