@@ -135,8 +135,12 @@ def transformed(draw):
     else:
         new = {n: n for n in names}
     rows = [(new.get(a, a) if a else a, new.get(b, b) if b else b, anchor) for a, b, anchor in rows]
-    joints = [r[0] for r in rows if r[0]]
-    for k in range(draw(st.integers(0, 3))):  # decoys: long leaves anywhere
+    # Decoys: long leaves on any joint of the anatomy. Not on the convention's own decoys, face
+    # bones or fingers (the rows anchored by `Off`): a leaf hung on a decoy turns it into a
+    # two-bone side chain, which the mapper does not claim to tell from a limb (a HumanIK
+    # "Pelvis" decoy on the head, given a leaf, took the neck's place).
+    joints = [r[0] for r in rows if r[0] and not isinstance(r[2], Off)]
+    for k in range(draw(st.integers(0, 3))):
         parent = draw(st.sampled_from(joints))
         anchor = next(r[2] for r in rows if r[0] == parent)
         base = anchor if isinstance(anchor, str) else anchor.a if isinstance(anchor, Mid) else anchor.base if isinstance(anchor, Off) else None
