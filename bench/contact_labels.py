@@ -31,7 +31,7 @@ import common  # noqa: E402
 from model import skeleton as S  # noqa: E402
 from model.errors import InputError  # noqa: E402
 from model.mocap import read_mocap, to_skeleton17, toes  # noqa: E402
-from model.mocap.features import GROUND_FRACTION, foot_contacts, ground_height  # noqa: E402
+from model.mocap.features import foot_contacts, ground_height, lowest_level  # noqa: E402
 
 
 def group_of(path: Path) -> tuple[str, str, str]:
@@ -57,8 +57,7 @@ def clip_numbers(path: Path) -> dict | None:
     speed = np.linalg.norm(np.gradient(feet, 1.0 / clip.fps, axis=0), axis=-1)
     try:
         toe = toes(clip)[..., 1]
-        lowest = np.sort(toe.ravel())[: max(1, int(np.ceil(GROUND_FRACTION * toe.size)))]
-        toe_rise = float(np.median(toe - lowest.mean()))
+        toe_rise = float(np.median(toe - lowest_level(toe)))
     except InputError:
         toe_rise = float("nan")
     return {"frames": int(positions.shape[0]), "label_share": float(foot_contacts(positions, clip.fps).mean()),

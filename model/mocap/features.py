@@ -303,13 +303,19 @@ def contact_window_frames(fps: float) -> int:
     return odd_window_frames(CONTACT_WINDOW_S, fps)
 
 
-def ground_height(positions: np.ndarray) -> float:
-    """Ankle ground level, metres: mean of the lowest `GROUND_FRACTION` of both ankles' heights
-    over the clip `(T, 17, 3)`. It is the height of the ankle joint centre while standing (about
-    8 cm above the sole), so contact heights are measured from the ankle's own standing level."""
-    heights = np.sort(positions[:, list(S.FEET), 1].ravel())
+def lowest_level(heights: np.ndarray) -> float:
+    """Mean of the lowest `GROUND_FRACTION` of `heights` (any shape, metres): a point's standing
+    level over a clip, robust to the few frames it dips lower."""
+    heights = np.sort(np.asarray(heights, dtype=np.float64).ravel())
     count = max(1, int(np.ceil(GROUND_FRACTION * heights.size)))
     return float(heights[:count].mean())
+
+
+def ground_height(positions: np.ndarray) -> float:
+    """Ankle ground level, metres: `lowest_level` of both ankles' heights over the clip
+    `(T, 17, 3)`. It is the height of the ankle joint centre while standing (about 8 cm above
+    the sole), so contact heights are measured from the ankle's own standing level."""
+    return lowest_level(positions[:, list(S.FEET), 1])
 
 
 def foot_contacts(positions: np.ndarray, fps: float) -> np.ndarray:
