@@ -62,6 +62,10 @@ class TrainConfig:
     features: int = 2  # preprocessing version
     seed: int = 0
     checkpoint_every: int = 50  # steps
+    # Every this many steps (0: never), also keep the inference network as
+    # OUT/snapshots/step_NNNNNNNN.pt, for averaging the run's weights afterwards
+    # (`model.weight_average`: the mean over hours of one training, at no cost at inference).
+    snapshot_every: int = 0
     val_every: int = 5  # epochs
     fps: float | None = None  # for AMC without a manifest
     max_minutes: float | None = None  # stop cleanly (with a checkpoint) after this wall time
@@ -169,6 +173,18 @@ def steps_per_epoch(library_frames: int, batch_size: int, processes: int = 1) ->
     the sampler's mean length per step on each of `processes`."""
     mean_frames = sum(SamplerConfig().clip_frames) / 2
     return max(1, math.ceil(library_frames / (batch_size * mean_frames * processes)))
+
+
+SNAPSHOT_FOLDER = "snapshots"  # under the run's folder (`TrainConfig.snapshot_every`)
+
+
+def sample_training_batch(sampler: Sampler, batch_size: int) -> tuple[Batch, Batch]:
+    """One training step's samples: `batch_size` motion windows and, of the same length, the
+    T-pose samples of the T-pose term (one per 8 clips, at least 2). The network sees both in
+    one forward pass, so its BatchNorm statistics are those of the mixture
+    (`model.weight_average.refresh_batch_norm` re-estimates them from the same mixture)."""
+    batch = sampler.sample(batch_size)
+    return batch, sampler.sample_tpose(max(2, batch_size // 8), frames=batch.uv.shape[1])
 
 
 def compute_feature_stats(net: MotioNet, sampler: Sampler, batches: int = 24, batch_size: int = 32) -> None:
@@ -348,6 +364,16 @@ class Trainer:
             CK.save_atomic(self.state(), path)
         return path
 
+    def save_snapshot(self) -> Path:
+        """The inference network now (fp32, no optimiser or discriminator: ~4 % of a
+        checkpoint) as OUT/snapshots/step_NNNNNNNN.pt."""
+        path = self.out / SNAPSHOT_FOLDER / f"step_{self.step:08d}.pt"
+        if self.rank == 0:
+            CK.export_weights({"network_config": self.cfg.network_config().to_dict(), "train_config": self.cfg.to_dict(),
+                               "model": self.inference_net().state_dict()}, path, half=False,
+                              metadata={"step": self.step, "elapsed_seconds": self._elapsed_now()})
+        return path
+
     def resume(self) -> bool:
         path = self.out / "last.pt"
         if not path.exists():
@@ -415,9 +441,7 @@ class Trainer:
 
     def train_step(self) -> StepLosses:
         w = self.cfg.weights
-        batch = self.sampler.sample(self.cfg.batch_size)
-        frames = batch.uv.shape[1]
-        tpose = self.sampler.sample_tpose(max(2, self.cfg.batch_size // 8), frames=frames)
+        batch, tpose = sample_training_batch(self.sampler, self.cfg.batch_size)
         for group in self.opt_g.param_groups:
             group["lr"] = self._lr()
 
@@ -502,6 +526,8 @@ class Trainer:
                     self.elapsed = self._shared_elapsed()
                 if self.step % self.cfg.checkpoint_every == 0:
                     self.save()
+                if self.cfg.snapshot_every and self.step % self.cfg.snapshot_every == 0:
+                    self.save_snapshot()
                 if self.step % self.steps_per_epoch == 0:
                     schedule_done = self.step >= self.total_steps or self._minutes_spent()
                     self._end_epoch(epoch_losses, time.perf_counter() - epoch_start, epoch_frames, schedule_done)

@@ -215,6 +215,9 @@ def test_detector_counts_must_be_positive(tmp_path, capsys, predictor, option):
     (["--minutes", "0"], "--minutes"),
     (["--init-from", "{tmp}/missing.pt"], "missing.pt"),
     (["--processes", "0"], "--processes"),
+    (["--snapshot-every", "-1"], "--snapshot-every"),
+    (["--export-average", "--snapshot-every", "2"], "--export-average"),
+    (["--export-average", "--export", "{tmp}/w.pt"], "--export-average"),
 ])
 def test_train_option_errors_are_one_line_before_any_data_loads(tmp_path, capsys, extra, expected):
     extra = [e.replace("{tmp}", str(tmp_path)) for e in extra]
@@ -223,21 +226,26 @@ def test_train_option_errors_are_one_line_before_any_data_loads(tmp_path, capsys
     assert not (tmp_path / "run").exists()
 
 
-def test_train_init_from_fine_tunes_and_grows_from_the_command_line(tmp_path, capsys):
-    import torch
-
-    from model import checkpoint as CK
+def _walking_mocap(folder):
+    """Two synthetic 90-frame walks as BVH in `folder`: a tiny training set."""
     from model.motion import Motion
     from model.synthetic import walking_clip
     from motionet_cli.export import write_bvh
 
-    data = tmp_path / "mocap"
-    data.mkdir()
+    folder.mkdir()
     for i in range(2):
         c = walking_clip(90, heading_deg=50.0 * i, name=f"walk{i}")
         write_bvh(Motion(bones=c.bones.astype(float), rotations=c.rotations.astype(float),
                          root_positions=c.root_positions.astype(float), contacts=c.contacts.astype(float), fps=30.0),
-                  data / f"walk{i}.bvh")
+                  folder / f"walk{i}.bvh")
+    return folder
+
+
+def test_train_init_from_fine_tunes_and_grows_from_the_command_line(tmp_path, capsys):
+    import torch
+
+    from model import checkpoint as CK
+    data = _walking_mocap(tmp_path / "mocap")
     common = ["train", "--data", data, "--val", data, "--channels", "16", "--batch-size", "2", "--epochs", "1",
               "--steps-per-epoch", "2", "--threads", "1", "--quiet"]
     code, _, err = run(capsys, *common, "--out", tmp_path / "base", "--stages", "1")
@@ -255,6 +263,31 @@ def test_train_init_from_fine_tunes_and_grows_from_the_command_line(tmp_path, ca
         assert torch.allclose(grown["model"][name], base["model"][name], atol=1e-7), name
     assert torch.equal(grown["model"]["norm.mean"], base["model"]["norm.mean"])
     assert "rotation.stages.1.0.0.weight" in grown["model"] and "rotation.stages.1.0.0.weight" not in base["model"]
+
+
+def test_train_keeps_snapshots_and_exports_their_mean(tmp_path, capsys):
+    import torch
+
+    from model import checkpoint as CK
+    data = _walking_mocap(tmp_path / "mocap")
+    run_dir, weights = tmp_path / "run", tmp_path / "mean.pt"
+    code, _, err = run(capsys, "train", "--data", data, "--val", data, "--channels", "16", "--stages", "1",
+                       "--batch-size", "2", "--epochs", "3", "--steps-per-epoch", "2", "--threads", "1", "--quiet",
+                       "--dropout", "0", "--out", run_dir, "--snapshot-every", "2", "--export", weights, "--export-average")
+    assert code == 0, err
+    snapshots = sorted((run_dir / "snapshots").glob("*.pt"))
+    assert [p.name for p in snapshots] == ["step_00000002.pt", "step_00000004.pt", "step_00000006.pt"]
+    last = CK.load_dict(run_dir / "last.pt")
+    torch.testing.assert_close(CK.load_dict(snapshots[-1])["model"]["rotation.head.weight"],
+                               last["model"]["rotation.head.weight"])  # the last snapshot is the final network
+    states = [CK.load_dict(p)["model"] for p in snapshots]
+    exported = CK.load_dict(weights)
+    assert exported["metadata"]["averaged_from"] == [str(p) for p in snapshots]
+    for name in ("rotation.head.weight", "skeleton.body.0.0.weight"):  # weights: the mean (fp16 file)
+        mean = sum(s[name] for s in states) / len(states)
+        torch.testing.assert_close(exported["model"][name].float(), mean, rtol=0, atol=2e-3)
+    assert not torch.allclose(states[0]["rotation.head.weight"], states[-1]["rotation.head.weight"])
+    CK.network_from_dict(exported, weights)
 
 
 # ------------------------------------------------------------------------------- user errors

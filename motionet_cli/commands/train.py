@@ -173,6 +173,8 @@ def register(app: typer.Typer) -> None:
         max_minutes: Annotated[float | None, typer.Option(help="Stop cleanly after this many minutes, wherever the schedule has got to.", show_default=False)] = None,
         cache: Annotated[Path | None, typer.Option(metavar="DIR", help="Cache of parsed clips (default: OUT/cache).", show_default=False)] = None,
         export: Annotated[Path | None, typer.Option("--export", metavar="FILE", help="At the end, write fp16 inference weights from the best checkpoint.", show_default=False)] = None,
+        snapshot_every: Annotated[int, typer.Option(metavar="N", help="Also keep the network every N steps in OUT/snapshots/ (0: never), for --export-average.")] = 0,
+        export_average: Annotated[bool, typer.Option("--export-average", help="--export the mean of the run's snapshots (BatchNorm statistics re-estimated on training samples) instead of the best checkpoint.")] = False,
         joint_map: JointMapOpt = None,
         strict: StrictOpt = False,
         processes: Annotated[int, typer.Option(help="Training processes of one thread each, --batch-size clips each per step (DistributedDataParallel).", rich_help_panel="Run")] = 1,
@@ -185,6 +187,10 @@ def register(app: typer.Typer) -> None:
         check_threads(threads)
         if processes < 1:
             raise CliError(f"--processes must be at least 1, got {processes}")
+        if snapshot_every < 0:
+            raise CliError(f"--snapshot-every must be 0 or more, got {snapshot_every}")
+        if export_average and (export is None or snapshot_every == 0):
+            raise CliError("--export-average needs --export FILE and --snapshot-every N")
         data_dirs = list(data or []) or _default_dir("train")
         if not data_dirs:
             raise CliError("no training data: pass --data DIR (a folder of .bvh and/or .amc files)")
@@ -222,6 +228,7 @@ def register(app: typer.Typer) -> None:
             epochs=epochs, steps_per_epoch=steps_per_epoch, batch_size=batch_size, lr=lr,
             channels=channels, stages=stages, dilation_growth=dilation, dilations=stage_dilations, dropout=dropout, ema=ema,
             precision=precision, cameras=cameras, init_from=str(init_from) if init_from is not None else None, seed=seed, checkpoint_every=checkpoint_every,
+            snapshot_every=snapshot_every,
             val_every=val_every, fps=fps, max_minutes=max_minutes, minutes=minutes,
             cache_dir=str(cache if cache is not None else out / "cache"),
             joint_map=str(joint_map) if joint_map is not None else None, strict=strict,
@@ -243,10 +250,19 @@ def register(app: typer.Typer) -> None:
         if export is not None and rank == 0:
             from model import checkpoint as CK
 
-            source = result.best_checkpoint or result.last_checkpoint
-            obj = CK.load_dict(source, expected=(CK.FORMAT,))
-            CK.export_weights(obj, export, metadata={"val_mpjpe_mm": obj.get("best_val_mpjpe_mm"), "step": obj["step"],
-                                                     "train_config": obj["train_config"]})
+            if export_average:
+                from model.weight_average import averaged_network, run_snapshots
+
+                snapshots = run_snapshots(out)
+                if not snapshots:
+                    raise CliError(f"no snapshots to average in {out / 'snapshots'} (the run was shorter than --snapshot-every)")
+                obj = averaged_network(snapshots, trainer.sampler, batch_size=cfg.batch_size)
+                CK.export_weights(obj, export, metadata={**obj["metadata"], "train_config": cfg.to_dict()})
+            else:
+                source = result.best_checkpoint or result.last_checkpoint
+                obj = CK.load_dict(source, expected=(CK.FORMAT,))
+                CK.export_weights(obj, export, metadata={"val_mpjpe_mm": obj.get("best_val_mpjpe_mm"), "step": obj["step"],
+                                                         "train_config": obj["train_config"]})
         if not quiet:
             best = f"{result.best_val_mpjpe_mm:.1f} mm" if result.best_val_mpjpe_mm is not None else "n/a"
             typer.echo(f"trained {result.steps} steps in {result.seconds / 60:.1f} min; best validation MPJPE {best}; "
