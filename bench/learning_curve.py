@@ -30,7 +30,8 @@ import common  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-SHARED_MOCAP = common.REPO.parent / "shared" / "data" / "mocap"
+from model.library import SHARED_MOCAP  # noqa: E402
+
 RECIPE = dict(epochs=5000, dropout=0.0, lr=1e-3, channels=128, stages=2, batch_size=16,
               checkpoint_every=50, ema=0.999)
 FULL_VAL_EVERY = 25  # epochs of the full library

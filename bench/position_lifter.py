@@ -43,10 +43,10 @@ import torch  # noqa: E402
 from torch import nn  # noqa: E402
 
 from model import skeleton as S  # noqa: E402
+from model.library import SHARED_MOCAP  # noqa: E402
 from model.network import FeatureNorm, conv_block  # noqa: E402
 from model.preprocess import NUM_FEATURES, feature_missing_mask, make_features, with_mirror_image  # noqa: E402
 
-SHARED_MOCAP = common.REPO.parent / "shared" / "data" / "mocap"
 
 
 @dataclass(frozen=True)

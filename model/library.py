@@ -22,6 +22,10 @@ from .errors import InputError
 if TYPE_CHECKING:
     from .mocap.rig_mapper import JointMap
 
+# The shared mocap of this project's checkout (`../shared/data/mocap/{train,val}`), the default
+# training and validation data of `motionet train`, `motionet evaluate` and the weight averaging.
+SHARED_MOCAP = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mocap"
+
 MODEL_FPS = 30.0  # model frame rate: the natural rate of video
 MOCAP_SUFFIXES = (".bvh", ".amc")
 # Sources whose joint positions come from a retargeted rig with wrong proportions

@@ -23,10 +23,14 @@ from pathlib import Path
 
 import torch
 from torch import nn
+from torch.optim.swa_utils import update_bn
 
 from . import checkpoint as CK
 from .errors import InputError
+from .library import SHARED_MOCAP, build_library
 from .network import MotioNet
+from .sampler import Sampler, SamplerConfig
+from .train import SNAPSHOT_FOLDER, sample_training_batch
 
 
 def average_weights(paths: Sequence[Path]) -> dict:
@@ -81,17 +85,13 @@ def refresh_batch_norm(net: MotioNet, inputs: Sequence[tuple[torch.Tensor, torch
     the network (`model.train.sample_training_batch`: motion and T-pose samples in one pass);
     statistics of motion alone differ by up to 40 % in a layer's variance, and a network given
     them is far worse (132 mm MPJPE against 42 on validation)."""
-    from torch.optim.swa_utils import update_bn
-
     with torch.no_grad():
         update_bn([{"uv": uv, "confidence": conf} for uv, conf in inputs], _OnInputs(net))
     return net.eval()
 
 
-def training_inputs(sampler, batches: int, batch_size: int = 16) -> list[tuple[torch.Tensor, torch.Tensor]]:
+def training_inputs(sampler: Sampler, batches: int, batch_size: int = 16) -> list[tuple[torch.Tensor, torch.Tensor]]:
     """`batches` network inputs drawn as training draws them (`sample_training_batch`)."""
-    from .train import sample_training_batch
-
     out = []
     for _ in range(batches):
         batch, tpose = sample_training_batch(sampler, batch_size)
@@ -99,8 +99,7 @@ def training_inputs(sampler, batches: int, batch_size: int = 16) -> list[tuple[t
     return out
 
 
-def averaged_network(paths: Sequence[Path], sampler, batches: int = 64, batch_size: int = 16,
-                     seed_note: str = "") -> dict:
+def averaged_network(paths: Sequence[Path], sampler: Sampler, batches: int = 64, batch_size: int = 16) -> dict:
     """`average_weights(paths)` with its BatchNorm statistics refreshed on `batches` training
     inputs of `batch_size` clips from `sampler` (`model.sampler.Sampler` over the training
     library): the weights dict to export."""
@@ -108,15 +107,12 @@ def averaged_network(paths: Sequence[Path], sampler, batches: int = 64, batch_si
     net = CK.network_from_dict(obj)
     refresh_batch_norm(net, training_inputs(sampler, batches, batch_size))
     obj["model"] = net.state_dict()
-    obj["metadata"]["batch_norm_refreshed_on"] = {"batches": batches, "clips_per_batch": batch_size, **(
-        {"sampler": seed_note} if seed_note else {})}
+    obj["metadata"]["batch_norm_refreshed_on"] = {"batches": batches, "clips_per_batch": batch_size}
     return obj
 
 
 def run_snapshots(run: Path) -> list[Path]:
     """A run's snapshots (`TrainConfig.snapshot_every`), oldest first."""
-    from .train import SNAPSHOT_FOLDER
-
     return sorted((Path(run) / SNAPSHOT_FOLDER).glob("step_*.pt"))
 
 
@@ -138,13 +134,10 @@ def main(argv: Sequence[str] | None = None) -> None:
 
 def _average_to_file(a: argparse.Namespace) -> None:
     if a.refresh_bn:
-        from .library import build_library
-        from .sampler import Sampler, SamplerConfig
-
-        data = a.data or [Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "mocap" / "train"]
         # the training samples' defaults (the default cameras, detector noise, short clips)
-        sampler = Sampler(build_library(data, cache_dir=a.cache), SamplerConfig(), seed=a.seed)
-        obj = averaged_network(a.inputs, sampler, a.batches, seed_note=f"default, seed {a.seed}")
+        sampler = Sampler(build_library(a.data or [SHARED_MOCAP / "train"], cache_dir=a.cache), SamplerConfig(), seed=a.seed)
+        obj = averaged_network(a.inputs, sampler, a.batches)
+        obj["metadata"]["batch_norm_refreshed_on"]["sampler"] = f"default, seed {a.seed}"
     else:
         obj = average_weights(a.inputs)
     CK.export_weights(obj, a.out, metadata=obj["metadata"])

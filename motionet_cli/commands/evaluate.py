@@ -8,10 +8,11 @@ from typing import Annotated
 
 import typer
 
+from model.library import SHARED_MOCAP
+
 from ..errors import CliError
 from . import (DebugOpt, JointMapOpt, QuietOpt, RefineOpt, StrictOpt, ThreadsOpt, WeightsOpt, check_input_file,
                check_joint_map, check_threads, effective_flags)
-from .train import SHARED_MOCAP
 
 EPILOG = """\
 [bold]Examples[/]

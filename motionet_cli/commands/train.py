@@ -9,10 +9,11 @@ from typing import Annotated
 
 import typer
 
+from model.library import SHARED_MOCAP
+
 from ..errors import CliError
 from . import DebugOpt, JointMapOpt, QuietOpt, StrictOpt, ThreadsOpt, check_joint_map, check_threads, effective_flags
 
-SHARED_MOCAP = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "mocap"
 
 EPILOG = """\
 [bold]Examples[/]
