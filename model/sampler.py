@@ -18,6 +18,7 @@ from .library import LibraryClip, MotionLibrary
 from .mocap.features import mirror_rotations
 
 _ROTATED = list(S.ROTATED_JOINTS)
+UPPER_BODY = list(S.UPPER_BODY)
 # Detectors run on a crop about 1.3 x the person's height resized to 256 px (BlazePose, RTMPose);
 # the paper's beta = 6 px is read at that working resolution.
 CROP_PIXELS = 256.0
@@ -47,6 +48,12 @@ class SamplerConfig:
     # HDM05's short clips in the shared training set (23 % of its frames: squats, hops, kicks,
     # lie-downs) made 3 % of the samples. False keeps older streams.
     balance_lengths: bool = True
+    # Share of samples whose upper body (spine and everything above it: torso, head, arms) is
+    # taken from another window of the same length: new combinations of arm and leg poses, a
+    # cheap stand-in for more performers (the learning curve in weights/README.md is still
+    # falling at all the data). Legs, root and contacts stay the first clip's, so the contact
+    # labels stay true. 0 draws no random number, keeping older streams.
+    upper_body_swap_probability: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -84,6 +91,15 @@ def mirror_clip(rotations: np.ndarray, root: np.ndarray, contacts: np.ndarray):
     """Left/right mirror across the YZ plane: joints swapped, quaternions (w, x, -y, -z), root x negated."""
     rot = mirror_rotations(rotations)
     return rot, root * np.array([-1.0, 1.0, 1.0]), contacts[:, ::-1]
+
+
+def with_upper_body(rotations: np.ndarray, donor_rotations: np.ndarray) -> np.ndarray:
+    """`rotations (T, 17, 4)` with the local rotations of the spine and every joint above it
+    replaced by `donor_rotations (T, 17, 4)`'s. The root and legs, and so the feet and their
+    contacts, are untouched; the donor's torso keeps its angle to the pelvis."""
+    out = rotations.copy()
+    out[:, UPPER_BODY] = donor_rotations[:, UPPER_BODY]
+    return out
 
 
 class Sampler:
@@ -157,7 +173,7 @@ class Sampler:
         parts = []
         for _ in range(batch_size):
             clip, start = self._pick(frames, pool)
-            parts.append(self._prepare(clip, slice(start, start + frames)))
+            parts.append(self._prepare(clip, slice(start, start + frames), swap_upper_body=True))
         return self._assemble(parts, clean)
 
     def sample_clip(self, clip: LibraryClip, clean: bool) -> Batch:
@@ -165,9 +181,13 @@ class Sampler:
         self.last_frames = clip.num_frames
         return self._assemble([self._prepare(clip, slice(0, clip.num_frames))], clean)
 
-    def _prepare(self, clip: LibraryClip, window: slice):
+    def _prepare(self, clip: LibraryClip, window: slice, swap_upper_body: bool = False):
         """One sample's rotations, root (units), contacts, bones (units) and metres per unit."""
         rot, root, con = clip.rotations[window], clip.root_positions[window], clip.contacts[window]
+        p_swap = self.config.upper_body_swap_probability
+        if swap_upper_body and p_swap > 0 and self.rng.random() < p_swap:
+            donor, start = self._pick(rot.shape[0])
+            rot = with_upper_body(rot, donor.rotations[start:start + rot.shape[0]])
         if self.config.hold_probability > 0 and self.rng.random() < self.config.hold_probability:
             k = int(self.rng.integers(rot.shape[0]))
             rot, root, con = (np.repeat(a[k:k + 1], a.shape[0], axis=0) for a in (rot, root, con))

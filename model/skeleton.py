@@ -78,6 +78,19 @@ TPOSE_DIRECTIONS = np.array(
 # Topological order is the index order (every parent precedes its children).
 assert all(p < j for j, p in enumerate(PARENTS))
 
+
+def subtree(joint: int) -> tuple[int, ...]:
+    """`joint` and every joint below it, in index order."""
+    inside = [False] * NUM_JOINTS
+    inside[joint] = True
+    for j in range(joint + 1, NUM_JOINTS):  # parents precede children
+        inside[j] = PARENTS[j] >= 0 and inside[PARENTS[j]]
+    return tuple(j for j in range(NUM_JOINTS) if inside[j])
+
+
+# The spine and everything it carries (torso, neck, head, both arms): 7..16.
+UPPER_BODY: tuple[int, ...] = subtree(JOINT_INDEX["spine"])
+
 # FBX/Mixamo-style humanoid names so retargeting tools map the BVH without manual work.
 # Joint 9 (base of the skull) carries the head's rotation, so it is Mixamo's "Head"; joint 10
 # (top of the head) is its "HeadTop_End". The thorax rotation turns neck and shoulders together,

@@ -77,6 +77,9 @@ class TrainConfig:
     # Random training cameras: "default" (elevation -10..30 degrees, roll ~4, performer on the
     # optical axis) or "wide" (`camera.WIDE_CAMERAS`: what people film with, issue 18).
     cameras: str = "default"
+    # Share of training windows whose upper body comes from another window
+    # (`SamplerConfig.upper_body_swap_probability`); 0 keeps older sample streams.
+    upper_body_swap: float = 0.0
     joint_map: str | None = None  # a TOML/JSON joint map for every training and validation file
     strict: bool = False  # refuse on the first unusable mocap file instead of skipping it
     weights: L.LossWeights = field(default_factory=L.LossWeights)
@@ -239,7 +242,7 @@ class Trainer:
         cams = {"default": C.CameraRanges(), "wide": C.WIDE_CAMERAS}
         if config.cameras not in cams:
             raise InputError(f"unknown training cameras {config.cameras!r} (use one of: {', '.join(cams)})")
-        return SamplerConfig(camera=cams[config.cameras])
+        return SamplerConfig(camera=cams[config.cameras], upper_body_swap_probability=config.upper_body_swap)
 
     def __init__(self, config: TrainConfig, reporter: Reporter | None = None,
                  library: MotionLibrary | None = None, val_library: MotionLibrary | None = None):

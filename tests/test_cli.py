@@ -212,6 +212,7 @@ def test_detector_counts_must_be_positive(tmp_path, capsys, predictor, option):
     (["--ema", "1"], "--ema"),
     (["--precision", "fp16"], "--precision"),
     (["--cameras", "fisheye"], "--cameras"),
+    (["--upper-body-swap", "1.5"], "--upper-body-swap"),
     (["--minutes", "0"], "--minutes"),
     (["--init-from", "{tmp}/missing.pt"], "missing.pt"),
     (["--processes", "0"], "--processes"),

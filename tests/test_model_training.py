@@ -174,6 +174,50 @@ def test_clips_shorter_than_the_window_get_their_share_of_batches():
     assert all(60 <= frames <= 200 for frames, names in new if names == {"long"})
 
 
+def test_upper_body_swap_takes_torso_and_arms_from_a_second_window():
+    """With the swap on, each sample draws a second window (the donor) and takes the spine, head
+    and arms from it; legs, root and contacts stay the first window's. One walking clip and one
+    standing still in the identity pose (both feet down) make every part's source readable."""
+    import dataclasses
+
+    from model.library import MotionLibrary
+    from model.synthetic import walking_clip
+
+    walk = walking_clip(100, name="walk")
+    still = dataclasses.replace(walk, name="still", rotations=Q.np_qidentity((100, S.NUM_JOINTS)).astype(np.float32),
+                                contacts=np.ones((100, 2), dtype=bool))
+    assert S.UPPER_BODY == (7, 8, 9, 10, 11, 12, 13, 14, 15, 16)
+    rotated = list(S.ROTATED_JOINTS)
+    legs = [rotated.index(j) for j in (1, 2, 4, 5)]
+    upper = [rotated.index(j) for j in S.UPPER_BODY if j in rotated]
+    identity = torch.tensor([1.0, 0.0, 0.0, 0.0])
+
+    def is_identity(q: torch.Tensor) -> bool:
+        return bool(torch.allclose(q.abs(), identity.expand_as(q), atol=1e-6))
+
+    config = SamplerConfig(upper_body_swap_probability=1.0, mirror_probability=0.0)
+    sampler = _RecordingSampler(MotionLibrary((walk, still)), config, seed=11)
+    combinations = set()
+    for _ in range(40):
+        sampler.picked.clear()
+        batch = sampler.sample(1, frames=40, clean=True)
+        base, donor = sampler.picked  # one window for the sample, one for its upper body
+        q = batch.quats[0]
+        assert is_identity(q[:, legs]) == (base == "still")
+        assert is_identity(q[:, upper]) == (donor == "still")
+        assert bool(batch.contacts.all()) == (base == "still")
+        combinations.add((base, donor))
+    assert {("walk", "still"), ("still", "walk")} <= combinations
+    # Off (the default): one window per sample, nothing swapped.
+    sampler = _RecordingSampler(MotionLibrary((walk, still)), SamplerConfig(mirror_probability=0.0), seed=11)
+    for _ in range(10):
+        sampler.picked.clear()
+        batch = sampler.sample(1, frames=40, clean=True)
+        assert len(sampler.picked) == 1
+        q = batch.quats[0]
+        assert is_identity(q[:, legs]) == is_identity(q[:, upper]) == (sampler.picked[0] == "still")
+
+
 def test_tpose_samples_have_identity_local_rotations(library):
     b = Sampler(library, seed=0).sample_tpose(3, frames=8)
     assert torch.allclose(b.quats[:, :, 1:], Q.qidentity((3, 8, 11)))

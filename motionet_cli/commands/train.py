@@ -163,6 +163,7 @@ def register(app: typer.Typer) -> None:
         dropout: Annotated[float, typer.Option(help="Dropout after every conv block.")] = 0.1,
         ema: Annotated[float, typer.Option(metavar="DECAY", help="Keep a moving average of the weights with this decay per step, e.g. 0.999, and save, validate and export it (0: off).")] = 0.0,
         cameras: Annotated[str, typer.Option(metavar="default|wide", help="Random training cameras: default (elevation -10..30°, on the optical axis) or wide (pitch -20..60°, roll ±15°, the performer anywhere in the frame: high and tilted cameras).")] = "default",
+        upper_body_swap: Annotated[float, typer.Option(metavar="P", help="Share of training windows whose spine, head and arms come from another window of the same length (new pose combinations; legs, root and contacts stay). 0: off.")] = 0.0,
         precision: Annotated[str, typer.Option(metavar="fp32|bf16", help="Arithmetic of the training forward passes: bf16 autocasts the convolutions (weights, optimiser and losses stay fp32); faster on CPUs with AMX or AVX512-BF16 (1.2x over an hour measured); may be slower without.")] = "fp32",
         init_from: Annotated[Path | None, typer.Option("--init-from", metavar="FILE", help="Start from this checkpoint or weights file (fine-tune; with more --stages, grow it) instead of from scratch.", show_default=False)] = None,
         seed: Annotated[int, typer.Option(help="Random seed (fixed seed = reproducible run).")] = 0,
@@ -209,6 +210,8 @@ def register(app: typer.Typer) -> None:
             raise CliError(f"--precision must be fp32 or bf16, got {precision!r}")
         if cameras not in ("default", "wide"):
             raise CliError(f"--cameras must be default or wide, got {cameras!r}")
+        if not 0.0 <= upper_body_swap <= 1.0:
+            raise CliError(f"--upper-body-swap must be in [0, 1], got {upper_body_swap:g}")
         stage_dilations = _parse_dilations(dilations) if dilations is not None else None
         if stage_dilations is not None:
             stages = len(stage_dilations)
@@ -228,7 +231,7 @@ def register(app: typer.Typer) -> None:
             data=tuple(str(p) for p in data_dirs), val=tuple(str(p) for p in val_dirs), out=str(out),
             epochs=epochs, steps_per_epoch=steps_per_epoch, batch_size=batch_size, lr=lr,
             channels=channels, stages=stages, dilation_growth=dilation, dilations=stage_dilations, dropout=dropout, ema=ema,
-            precision=precision, cameras=cameras, init_from=str(init_from) if init_from is not None else None, seed=seed, checkpoint_every=checkpoint_every,
+            precision=precision, cameras=cameras, upper_body_swap=upper_body_swap, init_from=str(init_from) if init_from is not None else None, seed=seed, checkpoint_every=checkpoint_every,
             snapshot_every=snapshot_every,
             val_every=val_every, fps=fps, max_minutes=max_minutes, minutes=minutes,
             cache_dir=str(cache if cache is not None else out / "cache"),
