@@ -11,7 +11,10 @@ Metrics (frame-weighted over clips):
 - foot_skating_mm: predicted ankle motion per frame (camera frame, at 30 fps) while the mocap
   foot is in contact; `true_foot_skating_mm` is the same for the mocap itself;
 - rotation_velocity_w1_deg: 1-D Wasserstein distance between predicted and mocap per-joint
-  angular speeds (degrees/frame), averaged over the 11 rotated non-root joints.
+  angular speeds (degrees/frame), averaged over the 11 rotated non-root joints;
+- acceleration_error_mm: mean distance between predicted and mocap joint accelerations
+  (second differences of the root-relative joints after the stature rescale, mm/frame^2 at
+  30 fps; Kanazawa et al. 2019): jitter that a per-frame error does not show.
 
 With `world=True` the report also has the world-frame metrics of `model.world_eval` (torso
 lean, gravity-aligned MPJPE, camera pitch/roll, contact F1 and floor error after the whole
@@ -48,6 +51,7 @@ class Metrics:
     foot_skating_mm: float
     true_foot_skating_mm: float
     rotation_velocity_w1_deg: float
+    acceleration_error_mm: float
 
 
 @dataclass(frozen=True)
@@ -167,7 +171,8 @@ def _clip_metrics(batch: Batch, predictor: "Predictor | PositionPredictor") -> d
     stance = truth[1:] & truth[:-1]
     rot_idx = [i for i, j in enumerate(S.ROTATED_JOINTS) if j != 0]
     true_speed = angular_speed_deg(batch.quats[0].numpy().astype(np.float64)[:, rot_idx])
-    out = {"mpjpe": err, "pmpjpe": perr, "bone": bone_err, "truth": truth, "true_speed": true_speed,
+    accel = np.linalg.norm(np.diff(pred_rel, n=2, axis=0) - np.diff(true_rel, n=2, axis=0), axis=-1).mean(axis=1) * mm
+    out = {"mpjpe": err, "pmpjpe": perr, "bone": bone_err, "truth": truth, "true_speed": true_speed, "accel": accel,
            "non_upright": non_upright_frames(batch) if batch.up is not None else np.zeros(T, dtype=bool)}
     # Absolute camera-frame ankles: predicted root from the observed 2D root and predicted depth.
     true_feet = (true_rel[:, _FEET] + batch.root[0, :, None].numpy()) * mm
@@ -212,6 +217,7 @@ def _combine(parts: list[dict]) -> Metrics:
         foot_skating_mm=float(skate.mean()) if skate.size else nan,
         true_foot_skating_mm=float(true_skate.mean()) if true_skate.size else nan,
         rotation_velocity_w1_deg=w1,
+        acceleration_error_mm=float(cat("accel").mean()),
     )
 
 

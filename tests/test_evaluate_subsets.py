@@ -46,7 +46,32 @@ def test_position_predictor_with_the_truth_scores_zero():
         assert np.isnan(metrics.contact_accuracy) and np.isnan(metrics.foot_skating_mm)
         assert np.isnan(metrics.rotation_velocity_w1_deg)
         assert metrics.true_foot_skating_mm > 0
+        assert metrics.acceleration_error_mm < 1e-3
     assert report.refined is False and report.weights == "oracle"
+
+
+class JitteryLifter(OracleLifter):
+    """The truth with every other frame moved `step` skeleton units along x."""
+
+    step = 0.01
+
+    def predict_positions(self, uv, confidence):
+        out = super().predict_positions(uv, confidence).copy()
+        out[1::2, 1:, 0] += self.step  # every joint but the root, whose position is subtracted
+        return out
+
+
+def test_acceleration_error_counts_jitter_that_barely_moves_mpjpe():
+    library = walking_library(2, 90, seed=4)
+    report = evaluate(library, JitteryLifter(library, seed=1), seed=1)
+    # Alternating offsets d give second differences of +-2d on 16 of 17 joints: the mean
+    # acceleration error is 2 d * 16/17, and MPJPE half of d * 16/17 (every other frame moves).
+    for metrics, clean in ((report.clean, True), (report.noisy, False)):
+        sampler = Sampler(library, EVALUATION_SAMPLES, seed=1)
+        mm = float(sampler.sample_clip(library.clips[0], clean=clean).metres_per_unit[0]) * 1000.0
+        d = JitteryLifter.step * mm
+        assert metrics.acceleration_error_mm == pytest.approx(2 * d * 16 / 17, rel=0.02)
+        assert metrics.mpjpe_mm == pytest.approx(0.5 * d * 16 / 17, rel=0.05)
 
 
 def test_a_turned_body_costs_mpjpe_but_not_pmpjpe():

@@ -39,6 +39,7 @@ ROWS = (
     ("foot skating in contact (mm/frame)", "foot_skating_mm", "{:.1f}"),
     ("  mocap's own (mm/frame)", "true_foot_skating_mm", "{:.1f}"),
     ("rotation velocity W1 (deg/frame)", "rotation_velocity_w1_deg", "{:.2f}"),
+    ("acceleration error (mm/frame²)", "acceleration_error_mm", "{:.2f}"),
 )
 WORLD_ROWS = (
     ("torso lean error (deg)", "torso_lean_error_deg", "{:.1f}"),
