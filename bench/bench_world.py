@@ -27,7 +27,8 @@ import json
 import time
 from pathlib import Path
 
-from common import _cpu_model as cpu_name  # noqa: E402  (also puts the repository on sys.path)
+import common  # noqa: E402  (puts the repository on sys.path)
+from common import _cpu_model as cpu_name  # noqa: E402
 from model.contact_net import load_contacts  # noqa: E402
 from model.gravity import load_gravity  # noqa: E402
 from model.inference import load_predictor  # noqa: E402
@@ -50,6 +51,8 @@ def main() -> None:
     ap.add_argument("--noisy", action="store_true", help="simulated detector noise instead of clean 2D")
     ap.add_argument("--variants", default="before,gravity,gravity+contacts,oracle")
     ap.add_argument("--per-clip", action="store_true", help="also each clip's numbers in the JSON")
+    ap.add_argument("--fit", default="", metavar="FIELD=VALUE,...",
+                    help="the 2D fit's settings changed from RefineConfig() (bench/fit_settings.py)")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     lib = build_library([Path(a.val)], cache_dir=Path(a.cache) if a.cache else None)
@@ -57,13 +60,14 @@ def main() -> None:
     if a.max_clips:
         clips = clips[: a.max_clips]
     lib = MotionLibrary(clips=tuple(clips))
-    results = {"cpu": cpu_name(), "clips": len(lib.clips), "frames": lib.num_frames, "clean": not a.noisy,
+    results = {"cpu": cpu_name(), "clips": len(lib.clips), "frames": lib.num_frames, "clean": not a.noisy, "fit": a.fit,
                "gravity_weights": a.gravity, "contact_weights": a.contacts, "variants": {}}
     runs = [(v, float(t)) for v in a.variants.split(",") for t in a.contact_thresholds.split(",")]
     for variant, threshold in runs:
         name = variant if threshold == 0.5 else f"{variant}@{threshold:g}"
         pred = load_predictor(Path(a.weights) if a.weights else None, gravity_weights=None)
         pred.contact_threshold = threshold
+        pred.refine = common.refine_config(a.fit)
         pred.gravity = load_gravity(Path(a.gravity)) if "gravity" in variant else None
         pred.contact_net = load_contacts(Path(a.contacts)) if "net-contacts" in variant else None
         pred.rectify = variant.startswith("virtual")

@@ -297,3 +297,19 @@ def shift_right(frames, pixels: int) -> list:
     if pixels <= 0:
         return list(frames)
     return [np.concatenate([np.zeros_like(f[:, :pixels]), f[:, :f.shape[1] - pixels]], axis=1) for f in frames]
+
+
+def refine_config(changes: str):
+    """`model.refine.RefineConfig()` with 'FIELD=VALUE,FIELD=VALUE' applied (empty: the defaults)."""
+    import dataclasses
+
+    from model.refine import RefineConfig
+
+    known = {f.name: f.type for f in dataclasses.fields(RefineConfig)}
+    values: dict[str, float] = {}
+    for item in filter(None, changes.split(",")):
+        key, _, value = item.partition("=")
+        if key not in known:
+            raise SystemExit(f"{changes!r}: {key!r} is not a RefineConfig field ({', '.join(known)})")
+        values[key] = int(value) if known[key] in (int, "int") else float(value)
+    return dataclasses.replace(RefineConfig(), **values)

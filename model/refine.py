@@ -38,7 +38,15 @@ class RefineConfig:
     rotation_prior: float = 0.003  # per rotated joint, on the squared offset angle (rad^2)
     bone_prior: float = 0.0003  # on the squared log change of each bone's length
     depth_prior: float = 0.01  # on the squared per-frame log change of root depth
-    smoothness: float = 1.0  # on frame-to-frame changes of the rotation and depth offsets
+    # On frame-to-frame changes of the rotation offsets (rad^2). 0.5 since 2026-12-24 (1.0
+    # before, chosen for a network 35 mm worse), chosen for the stage 10 network on training
+    # subjects only (bench/fit_settings.py, bench/RESULTS.md section 15): the fit then follows
+    # the 2D more closely from frame to frame. Lower values fit better still and jitter more.
+    smoothness: float = 0.5
+    # On frame-to-frame changes of the log depth offset. Depth changes are ~10x smaller than
+    # angle changes per frame, so this weight is ~10x larger; kept apart from `smoothness`
+    # because depth jitter moves the whole body (and the feet) along the ray.
+    depth_smoothness: float = 10.0
     # The reprojection term is a mean over frames, so a 36-frame clip pulls the bone proportions
     # as hard as a long one although its few poses say much less about them. Below this many
     # frames the bone prior grows as short_clip_frames / T (the prior against the *sum* over
@@ -150,8 +158,7 @@ def _fit(p: _Problem, c: RefineConfig, fit_bones: bool, progress: Callable[[int]
         loss = loss + bone_prior * (proportions**2).sum() + c.depth_prior * (log_depth**2).mean()
         if T > 1:
             loss = loss + c.smoothness * ((rot_offset[1:] - rot_offset[:-1]) ** 2).sum(-1).mean()
-            # Depth changes are ~10x smaller than angle changes per frame: weigh them up.
-            loss = loss + 10.0 * c.smoothness * ((log_depth[1:] - log_depth[:-1]) ** 2).mean()
+            loss = loss + c.depth_smoothness * ((log_depth[1:] - log_depth[:-1]) ** 2).mean()
         loss.backward()
         optimiser.step()
         if progress:

@@ -195,8 +195,9 @@ def test_short_clips_move_the_bone_proportions_less():
         return float(np.abs(change - change.mean()).mean())
 
     short = _truth(frames=30)
-    plain = proportion_change(short, R.RefineConfig(iterations=60))
-    held = proportion_change(short, R.RefineConfig(iterations=60, short_clip_frames=300))
+    prior = 3e-4  # fixed here: the mechanism, not the shipped default, is under test
+    plain = proportion_change(short, R.RefineConfig(iterations=60, bone_prior=prior))
+    held = proportion_change(short, R.RefineConfig(iterations=60, bone_prior=prior, short_clip_frames=300))
     assert 0.0 < held < 0.7 * plain
     long = _truth(frames=60)
     bones, quats, depth = _perturb(long)
