@@ -28,7 +28,7 @@ import common  # noqa: E402
 
 
 def parse_variant(text: str):
-    """'name:a=1,b=2' -> ('name', RefineConfig with a=1, b=2)."""
+    """'name:a=1,b=2' -> ('name', 'a=1,b=2', RefineConfig() with a=1, b=2)."""
     name, _, changes = text.partition(":")
     return name or changes, changes, common.refine_config(changes)
 
@@ -51,6 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     from model.evaluate import evaluate
     from model.inference import load_predictor
     from model.library import MotionLibrary, build_library
+
     if not args.data.is_dir():
         print(f"no training data at {args.data} (pass --data)", file=sys.stderr)
         return 2

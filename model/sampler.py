@@ -173,7 +173,7 @@ class Sampler:
         parts = []
         for _ in range(batch_size):
             clip, start = self._pick(frames, pool)
-            parts.append(self._prepare(clip, slice(start, start + frames), swap_upper_body=True))
+            parts.append(self._prepare(clip, slice(start, start + frames)))
         return self._assemble(parts, clean)
 
     def sample_clip(self, clip: LibraryClip, clean: bool) -> Batch:
@@ -181,11 +181,11 @@ class Sampler:
         self.last_frames = clip.num_frames
         return self._assemble([self._prepare(clip, slice(0, clip.num_frames))], clean)
 
-    def _prepare(self, clip: LibraryClip, window: slice, swap_upper_body: bool = False):
+    def _prepare(self, clip: LibraryClip, window: slice):
         """One sample's rotations, root (units), contacts, bones (units) and metres per unit."""
         rot, root, con = clip.rotations[window], clip.root_positions[window], clip.contacts[window]
         p_swap = self.config.upper_body_swap_probability
-        if swap_upper_body and p_swap > 0 and self.rng.random() < p_swap:
+        if p_swap > 0 and self.rng.random() < p_swap:
             donor, start = self._pick(rot.shape[0])
             rot = with_upper_body(rot, donor.rotations[start:start + rot.shape[0]])
         if self.config.hold_probability > 0 and self.rng.random() < self.config.hold_probability:
