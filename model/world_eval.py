@@ -10,6 +10,11 @@ Metrics (frame-weighted over clips unless said otherwise):
 - torso_lean_error_deg: angle between the predicted and the true torso direction (hip centre ->
   shoulder centre) after one rotation about the vertical for the whole clip, so that only the
   lean (and its direction) counts, not the heading;
+- lean_from_vertical_error_deg: |angle of the predicted torso from vertical - the true one|, per
+  frame: issue #18's own definition ("angle of hips -> shoulders from vertical, output against
+  truth"). It ignores which way the torso leans, so it is never above torso_lean_error_deg (the
+  triangle inequality on the sphere); for a torso lying flat, a heading error within the clip
+  counts in torso_lean_error_deg and not here;
 - gravity_mpjpe_mm: root-relative joint error after one rotation about the vertical and one
   scale for the whole clip (tilt and lean count, unlike PA-MPJPE);
 - up_error_deg: angle between the world up the output used and the true one (per clip);
@@ -19,12 +24,14 @@ Metrics (frame-weighted over clips unless said otherwise):
   contact_precision / contact_recall: both feet pooled, to tell false alarms from misses;
 - floor_error_mm: mean |predicted - true| ankle height above the floor over the frames where
   the mocap foot is in contact (a floating or sinking foot scores its height);
-- pmpjpe_mm: per-frame Procrustes error of the same run, for reference.
+- pmpjpe_mm: per-frame Procrustes error of the same run, for reference;
+- torso_lean_by_pitch_deg: torso_lean_error_deg over the clips in each band of true camera
+  pitch (`PITCH_BANDS`), because a high camera is where real footage leaned most (issue #18).
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Callable
 
 import numpy as np
@@ -39,6 +46,9 @@ from .sampler import Batch, Sampler, SamplerConfig
 _FEET = list(S.FEET)
 _HIPS = [S.JOINT_INDEX["right_hip"], S.JOINT_INDEX["left_hip"]]
 _SHOULDERS = [S.JOINT_INDEX["right_shoulder"], S.JOINT_INDEX["left_shoulder"]]
+# Camera pitch bands (degrees, + looks down) that the lean is also reported over: looking up,
+# the range MotioNet's default training cameras cover, and higher mounts.
+PITCH_BANDS = ((-90.0, 0.0), (0.0, 30.0), (30.0, 90.0))
 IMAGE_SIZE = (1920, 1080)  # the evaluation camera's frame; focal = its diagonal (the default)
 
 
@@ -47,6 +57,7 @@ class WorldMetrics:
     clips: int
     frames: int
     torso_lean_error_deg: float
+    lean_from_vertical_error_deg: float
     gravity_mpjpe_mm: float
     pmpjpe_mm: float
     up_error_deg: float  # mean over clips
@@ -59,6 +70,9 @@ class WorldMetrics:
     contact_recall: float  # both feet; NaN when the labels have none
     floor_error_mm: float
     up_from: dict  # how often each kind of evidence set world up: {"plane": n, "gravity": n, ...}
+    # torso_lean_error_deg over the clips whose true camera pitch lies in each band (PITCH_BANDS;
+    # NaN for an empty band): a camera looking down steeply is where real footage leaned most.
+    torso_lean_by_pitch_deg: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -77,6 +91,23 @@ def yaw_scale_align(pred: np.ndarray, target: np.ndarray) -> np.ndarray:
     rp = p @ rot.T
     scale = np.sum(rp * t) / max(np.sum(rp * rp), 1e-12)
     return (scale * rp).reshape(pred.shape)
+
+
+def torso_direction(joints: np.ndarray) -> np.ndarray:
+    """Unit vectors `(N, 3)` from the hip centre to the shoulder centre of `joints (N, 17, 3)`."""
+    v = joints[:, _SHOULDERS].mean(axis=1) - joints[:, _HIPS].mean(axis=1)
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def torso_lean_errors(pred: np.ndarray, true: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-frame torso errors `(N,)` degrees of `pred (N, 17, 3)` against `true (N, 17, 3)`, both
+    +Y up and already turned to a common heading: the angle between the two torso directions,
+    and the difference of their angles from vertical (see the module docstring)."""
+    p, t = torso_direction(pred), torso_direction(true)
+    between = np.degrees(np.arccos(np.clip(np.sum(p * t, axis=-1), -1.0, 1.0)))
+    from_vertical = np.abs(np.degrees(np.arccos(np.clip(p[:, 1], -1.0, 1.0)))
+                           - np.degrees(np.arccos(np.clip(t[:, 1], -1.0, 1.0))))
+    return between, from_vertical
 
 
 def f1(pred: np.ndarray, truth: np.ndarray) -> float:
@@ -148,18 +179,14 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
     aligned = yaw_scale_align(pred_rel, true_rel)
     g_err = np.linalg.norm(aligned - true_rel, axis=-1).mean(axis=1) * 1000.0
 
-    def torso(x):
-        v = x[:, _SHOULDERS].mean(axis=1) - x[:, _HIPS].mean(axis=1)
-        return v / np.linalg.norm(v, axis=-1, keepdims=True)
-
-    lean = np.degrees(np.arccos(np.clip(np.sum(torso(aligned) * torso(true_rel), axis=-1), -1.0, 1.0)))
+    lean, from_vertical = torso_lean_errors(aligned, true_rel)
     from .evaluate import procrustes_align
 
     p_err = np.linalg.norm(procrustes_align(pred_rel, true_rel) - true_rel, axis=-1).mean(axis=1) * 1000.0
     up_used = align.ground_normal
     up_err = float(np.degrees(np.arccos(np.clip(up_used @ true_up, -1.0, 1.0))))
+    tp, tr = C.pitch_roll_deg(true_up)
     if gravity is not None:
-        tp, tr = C.pitch_roll_deg(true_up)
         pitch_err, roll_err = abs(gravity.pitch_deg - float(tp)), abs(gravity.roll_deg - float(tr))
     else:
         pitch_err = roll_err = float("nan")
@@ -170,9 +197,10 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
     ratio = S.stature(true_bones) / S.stature(motion.bones)
     floor_err = np.abs(pred[:, _FEET, 1] * ratio - true_world[:, _FEET, 1])[truth] * 1000.0
     return {
-        "gravity_mpjpe": g_err, "lean": lean, "pmpjpe": p_err, "up": up_err,
+        "gravity_mpjpe": g_err, "lean": lean, "lean_from_vertical": from_vertical, "pmpjpe": p_err,
+        "up": up_err,
         "pitch": pitch_err, "roll": roll_err, "said": said, "truth": truth,
-        "floor": floor_err, "method": align.ground_method,
+        "floor": floor_err, "method": align.ground_method, "camera_pitch": float(tp),
     }
 
 
@@ -186,6 +214,7 @@ def combine(parts: list[dict]) -> WorldMetrics:
     return WorldMetrics(
         clips=len(parts), frames=int(sum(len(p["lean"]) for p in parts)),
         torso_lean_error_deg=float(cat("lean").mean()),
+        lean_from_vertical_error_deg=float(cat("lean_from_vertical").mean()),
         gravity_mpjpe_mm=float(cat("gravity_mpjpe").mean()),
         pmpjpe_mm=float(cat("pmpjpe").mean()),
         up_error_deg=float(np.mean([p["up"] for p in parts])),
@@ -198,15 +227,28 @@ def combine(parts: list[dict]) -> WorldMetrics:
         contact_recall=_share(said & truth, truth),
         floor_error_mm=float(floor.mean()) if floor.size else float("nan"),
         up_from=methods,
+        torso_lean_by_pitch_deg=_lean_by_pitch(parts),
     )
+
+
+def _lean_by_pitch(parts: list[dict]) -> dict:
+    """{"lo..hi": frame-weighted torso_lean_error_deg of the clips with lo <= pitch < hi}."""
+    out = {}
+    for lo, hi in PITCH_BANDS:
+        inside = [p["lean"] for p in parts if lo <= p.get("camera_pitch", float("nan")) < hi]
+        out[f"{lo:g}..{hi:g}"] = float(np.concatenate(inside).mean()) if inside else float("nan")
+    return out
 
 
 def clip_summary(name: str, part: dict) -> dict:
     """One clip's headline numbers from `clip_world_metrics`'s output: frames, mean torso lean
-    and gravity-aligned MPJPE, world up / pitch / roll error (deg), floor error (mm; NaN when
-    the mocap foot is never down), contact F1 per foot (NaN when neither side has a contact)."""
+    (both definitions) and gravity-aligned MPJPE, world up / pitch / roll error (deg), the true
+    camera pitch (deg, + looks down), floor error (mm; NaN when the mocap foot is never down),
+    contact F1 per foot (NaN when neither side has a contact)."""
     mean = lambda x: float(np.mean(x)) if np.size(x) else float("nan")  # noqa: E731
     return {"clip": name, "frames": int(len(part["lean"])), "lean_deg": mean(part["lean"]),
+            "lean_from_vertical_deg": mean(part["lean_from_vertical"]),
+            "camera_pitch_deg": float(part.get("camera_pitch", float("nan"))),
             "gravity_mpjpe_mm": mean(part["gravity_mpjpe"]), "up_error_deg": float(part["up"]),
             "pitch_error_deg": float(part["pitch"]), "roll_error_deg": float(part["roll"]),
             "floor_error_mm": mean(part["floor"]), "up_from": part["method"],

@@ -22,6 +22,34 @@ def test_f1_by_hand():
     assert np.isnan(f1(np.zeros(3, bool), np.zeros(3, bool)))
 
 
+def _leaning_torso(lean_deg: float, azimuth_deg: float) -> np.ndarray:
+    """One frame `(1, 17, 3)`: hips at +-0.1 m on X, shoulders 0.5 m away along a direction
+    `lean_deg` from +Y, tipped toward azimuth `azimuth_deg` (0 = +Z, 90 = +X)."""
+    from model import skeleton as S
+
+    joints = np.zeros((1, 17, 3))
+    joints[0, S.JOINT_INDEX["right_hip"]] = [-0.1, 0.0, 0.0]
+    joints[0, S.JOINT_INDEX["left_hip"]] = [0.1, 0.0, 0.0]
+    lean, az = np.radians(lean_deg), np.radians(azimuth_deg)
+    up = 0.5 * np.array([np.sin(lean) * np.sin(az), np.cos(lean), np.sin(lean) * np.cos(az)])
+    joints[0, S.JOINT_INDEX["right_shoulder"]] = up + [-0.15, 0.0, 0.0]
+    joints[0, S.JOINT_INDEX["left_shoulder"]] = up + [0.15, 0.0, 0.0]
+    return joints
+
+
+def test_torso_lean_errors_by_hand():
+    """Both torsos 10 degrees from vertical, one tipped forward (+Z), one sideways (+X): the
+    issue's angle-from-vertical error is 0, the angle between them arccos(cos^2 10) = 14.11.
+    A 25-degree lean against a 10-degree one the same way: 15 degrees by both."""
+    from model.world_eval import torso_lean_errors
+
+    between, from_vertical = torso_lean_errors(_leaning_torso(10.0, 90.0), _leaning_torso(10.0, 0.0))
+    assert between[0] == pytest.approx(np.degrees(np.arccos(np.cos(np.radians(10.0)) ** 2)), abs=1e-9)
+    assert between[0] == pytest.approx(14.11, abs=0.01) and from_vertical[0] == pytest.approx(0.0, abs=1e-9)
+    between, from_vertical = torso_lean_errors(_leaning_torso(25.0, 30.0), _leaning_torso(10.0, 30.0))
+    assert between[0] == pytest.approx(15.0, abs=1e-9) and from_vertical[0] == pytest.approx(15.0, abs=1e-9)
+
+
 def test_yaw_scale_align_undoes_a_known_yaw_and_scale():
     rng = np.random.default_rng(0)
     target = rng.normal(size=(6, 17, 3))
@@ -63,7 +91,8 @@ def test_the_truth_scores_zero(wide_batch):
     m = combine(parts)
     # Walking straight, the contacts lie along a line that sets part of world up; the mocap
     # labels admit ankles up to 20 mm off the ground, so that line is level only to ~0.05 deg.
-    assert m.torso_lean_error_deg < 0.1 and m.gravity_mpjpe_mm < 1.0 and m.pmpjpe_mm < 0.05
+    assert m.torso_lean_error_deg < 0.1 and m.lean_from_vertical_error_deg < 0.1
+    assert m.gravity_mpjpe_mm < 1.0 and m.pmpjpe_mm < 0.05
     assert m.up_error_deg < 0.1 and m.pitch_error_median_deg < 0.01 and m.roll_error_median_deg < 0.01
     assert m.contact_f1_right == 1.0 and m.contact_f1_left == 1.0
     assert m.contact_precision == 1.0 and m.contact_recall == 1.0
@@ -92,6 +121,7 @@ def test_a_wrong_gravity_shows_as_lean_and_up_error(wide_batch):
     assert m.up_error_deg == pytest.approx(np.degrees(np.arccos(up @ tilted)), abs=1e-3)
     assert 7.0 < m.up_error_deg <= 8.0
     assert 5.0 < m.torso_lean_error_deg < 8.5
+    assert 0.0 < m.lean_from_vertical_error_deg <= m.torso_lean_error_deg
     assert m.gravity_mpjpe_mm > 20.0
     assert m.pmpjpe_mm < 0.05  # the pose itself is perfect: PA-MPJPE cannot see a tilt
     assert m.up_from == {"gravity": 1}
@@ -118,18 +148,27 @@ def test_evaluate_world_hands_one_summary_per_clip_in_order(monkeypatch):
 
     lib = walking_library(clips=2, frames=40, seed=5)
     leans = iter([np.full(40, 2.0), np.full(40, 6.0)])
+    pitches = iter([10.0, 45.0])
 
     def canned(batch, predictor, *args):
         n = batch.uv.shape[1]
-        return {"gravity_mpjpe": np.full(n, 50.0), "lean": next(leans), "pmpjpe": np.full(n, 40.0),
+        lean = next(leans)
+        return {"gravity_mpjpe": np.full(n, 50.0), "lean": lean, "lean_from_vertical": lean / 2,
+                "pmpjpe": np.full(n, 40.0),
                 "up": 3.0, "pitch": 1.0, "roll": 2.0, "said": np.ones((n, 2), bool),
-                "truth": np.ones((n, 2), bool), "floor": np.full(2 * n, 10.0), "method": "gravity"}
+                "truth": np.ones((n, 2), bool), "floor": np.full(2 * n, 10.0), "method": "gravity",
+                "camera_pitch": next(pitches)}
 
     monkeypatch.setattr(WE, "clip_world_metrics", canned)
     clips: list[dict] = []
     pooled = WE.evaluate_world(lib, predictor=None, per_clip=clips)
     assert [c["clip"] for c in clips] == [c.name for c in lib.clips]
     assert [c["lean_deg"] for c in clips] == [2.0, 6.0] and pooled.torso_lean_error_deg == pytest.approx(4.0)
+    assert [c["lean_from_vertical_deg"] for c in clips] == [1.0, 3.0]
+    assert pooled.lean_from_vertical_error_deg == pytest.approx(2.0)
+    assert [c["camera_pitch_deg"] for c in clips] == [10.0, 45.0]
+    bands = pooled.torso_lean_by_pitch_deg
+    assert np.isnan(bands["-90..0"]) and bands["0..30"] == 2.0 and bands["30..90"] == 6.0
     assert all(c["contact_f1_left"] == 1.0 and c["floor_error_mm"] == 10.0 for c in clips)
 
 
@@ -139,7 +178,8 @@ def test_contact_precision_and_recall_by_hand():
     1/2, left 1."""
     said = np.array([[1, 1], [1, 0], [0, 0], [0, 0]], dtype=bool)
     truth = np.array([[1, 1], [0, 0], [1, 0], [0, 0]], dtype=bool)
-    part = {"gravity_mpjpe": np.zeros(4), "lean": np.zeros(4), "pmpjpe": np.zeros(4), "up": 0.0,
+    part = {"gravity_mpjpe": np.zeros(4), "lean": np.zeros(4), "lean_from_vertical": np.zeros(4),
+            "pmpjpe": np.zeros(4), "up": 0.0,
             "pitch": 0.0, "roll": 0.0, "said": said, "truth": truth, "floor": np.zeros(3), "method": "gravity"}
     m = combine([part])
     assert m.contact_precision == pytest.approx(2 / 3) and m.contact_recall == pytest.approx(2 / 3)

@@ -43,6 +43,7 @@ ROWS = (
 )
 WORLD_ROWS = (
     ("torso lean error (deg)", "torso_lean_error_deg", "{:.1f}"),
+    ("  lean from vertical, error (deg)", "lean_from_vertical_error_deg", "{:.1f}"),
     ("gravity-aligned MPJPE (mm)", "gravity_mpjpe_mm", "{:.1f}"),
     ("P-MPJPE, same run (mm)", "pmpjpe_mm", "{:.1f}"),
     ("world up error, mean / median (deg)", ("up_error_deg", "up_error_median_deg"), "{:.1f}"),
