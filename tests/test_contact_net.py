@@ -132,3 +132,17 @@ def test_the_contact_threshold_shift_puts_the_threshold_at_one_half():
     assert shifted[2, 0] == pytest.approx(1 / (1 + np.exp(-2 * np.log(7 / 3))))
     with pytest.raises(ValueError, match="strictly between 0 and 1"):
         shift_contact_threshold(p, 1.0)
+
+
+def test_view_training_passes_the_upper_body_swap_to_its_sampler():
+    """`--upper-body-swap P` reaches the training sampler (and only it: the evaluation sampler
+    scores clips as recorded); a share outside [0, 1] is refused with one line."""
+    lib = walking_library(clips=2, frames=60, seed=1)
+    train_sampler = VT._sampler(lib, VT.ViewTrainConfig().cameras, seed=0, upper_body_swap=0.4)
+    assert train_sampler.config.upper_body_swap_probability == 0.4
+    plain = VT._sampler(lib, VT.ViewTrainConfig().cameras, seed=0)
+    assert plain.config.upper_body_swap_probability == 0.0
+    scoring = VT._sampler(lib, VT.ViewTrainConfig().cameras, seed=0, evaluation=True, upper_body_swap=0.4)
+    assert scoring.config.upper_body_swap_probability == 0.0
+    with pytest.raises(SystemExit):
+        VT.main(["--data", "nowhere", "--out", "nowhere", "--upper-body-swap", "1.5"])
