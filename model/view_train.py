@@ -235,7 +235,8 @@ def train(library: MotionLibrary, out: Path, config: ViewTrainConfig = ViewTrain
     save_checkpoint()
     net.eval()
     metadata = {"task": task.name, "steps": step, "minutes": elapsed / 60, "cameras": repr(config.cameras),
-                "hold_probability": hold, "upper_body_swap": config.upper_body_swap, "init_from": str(init_from) if init_from else None,
+                "hold_probability": hold, "upper_body_swap": config.upper_body_swap,
+                "init_from": str(init_from) if init_from else None,
                 "training_clips": len(library.clips), "training_frames": library.num_frames}
     if val_library is not None:
         metadata["validation"] = task.score(net, val_library)

@@ -31,7 +31,7 @@ Metrics (frame-weighted over clips unless said otherwise):
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from typing import Callable
 
 import numpy as np
@@ -72,7 +72,7 @@ class WorldMetrics:
     up_from: dict  # how often each kind of evidence set world up: {"plane": n, "gravity": n, ...}
     # torso_lean_error_deg over the clips whose true camera pitch lies in each band (PITCH_BANDS;
     # NaN for an empty band): a camera looking down steeply is where real footage leaned most.
-    torso_lean_by_pitch_deg: dict = field(default_factory=dict)
+    torso_lean_by_pitch_deg: dict
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -198,8 +198,7 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
     floor_err = np.abs(pred[:, _FEET, 1] * ratio - true_world[:, _FEET, 1])[truth] * 1000.0
     return {
         "gravity_mpjpe": g_err, "lean": lean, "lean_from_vertical": from_vertical, "pmpjpe": p_err,
-        "up": up_err,
-        "pitch": pitch_err, "roll": roll_err, "said": said, "truth": truth,
+        "up": up_err, "pitch": pitch_err, "roll": roll_err, "said": said, "truth": truth,
         "floor": floor_err, "method": align.ground_method, "camera_pitch": float(tp),
     }
 
@@ -235,7 +234,7 @@ def _lean_by_pitch(parts: list[dict]) -> dict:
     """{"lo..hi": frame-weighted torso_lean_error_deg of the clips with lo <= pitch < hi}."""
     out = {}
     for lo, hi in PITCH_BANDS:
-        inside = [p["lean"] for p in parts if lo <= p.get("camera_pitch", float("nan")) < hi]
+        inside = [p["lean"] for p in parts if lo <= p["camera_pitch"] < hi]
         out[f"{lo:g}..{hi:g}"] = float(np.concatenate(inside).mean()) if inside else float("nan")
     return out
 
@@ -248,7 +247,7 @@ def clip_summary(name: str, part: dict) -> dict:
     mean = lambda x: float(np.mean(x)) if np.size(x) else float("nan")  # noqa: E731
     return {"clip": name, "frames": int(len(part["lean"])), "lean_deg": mean(part["lean"]),
             "lean_from_vertical_deg": mean(part["lean_from_vertical"]),
-            "camera_pitch_deg": float(part.get("camera_pitch", float("nan"))),
+            "camera_pitch_deg": float(part["camera_pitch"]),
             "gravity_mpjpe_mm": mean(part["gravity_mpjpe"]), "up_error_deg": float(part["up"]),
             "pitch_error_deg": float(part["pitch"]), "roll_error_deg": float(part["roll"]),
             "floor_error_mm": mean(part["floor"]), "up_from": part["method"],

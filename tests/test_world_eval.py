@@ -180,7 +180,8 @@ def test_contact_precision_and_recall_by_hand():
     truth = np.array([[1, 1], [0, 0], [1, 0], [0, 0]], dtype=bool)
     part = {"gravity_mpjpe": np.zeros(4), "lean": np.zeros(4), "lean_from_vertical": np.zeros(4),
             "pmpjpe": np.zeros(4), "up": 0.0,
-            "pitch": 0.0, "roll": 0.0, "said": said, "truth": truth, "floor": np.zeros(3), "method": "gravity"}
+            "pitch": 0.0, "roll": 0.0, "said": said, "truth": truth, "floor": np.zeros(3), "method": "gravity",
+            "camera_pitch": 0.0}
     m = combine([part])
     assert m.contact_precision == pytest.approx(2 / 3) and m.contact_recall == pytest.approx(2 / 3)
     assert m.contact_f1_right == pytest.approx(0.5) and m.contact_f1_left == pytest.approx(1.0)
