@@ -40,6 +40,12 @@ class SamplerConfig:
     # loses joints to occlusion and frame edges far more often, so training uses at least this.
     missing_floor: float = 0.03
     camera: C.CameraRanges = C.CameraRanges()
+    # A second camera range, seen by a random `second_camera_share` of the samples (their view
+    # rotation and off-centre turn come from it; depth and focal error stay `camera`'s). Training
+    # on both the default and the widened cameras keeps the fixed-camera accuracy while the
+    # network learns high and tilted views. None draws no random number, keeping older streams.
+    second_camera: C.CameraRanges | None = None
+    second_camera_share: float = 0.5
     # Share of samples that hold one random frame of their window still (standing, balancing,
     # waiting: motion gives no cue then). 0 draws no random number, keeping older streams.
     hold_probability: float = 0.0
@@ -224,6 +230,10 @@ class Sampler:
         B, T = world.shape[:2]
         g = self.generator
         q_view = C.random_view_rotation(B, cfg.camera, g)
+        second = None
+        if cfg.second_camera is not None:
+            second = torch.rand(B, generator=g) < cfg.second_camera_share  # (B,) bool
+            q_view = torch.where(second[:, None], C.random_view_rotation(B, cfg.second_camera, g), q_view)
         centre = world[:, :, 0].mean(dim=1)  # (B, 3)
         cam = Q.qrotate(q_view[:, None, None], world - centre[:, None, None])
         lo, hi = cfg.camera.depth
@@ -233,6 +243,11 @@ class Sampler:
         d0 = d0 + (0.5 * d0 - nearest).clamp_min(0.0)
         cam = cam - torch.stack([torch.zeros(B), torch.zeros(B), d0], dim=-1)[:, None, None]
         q_off = C.random_off_centre_rotation(B, cfg.camera, g)
+        if second is not None:
+            q_off_second = C.random_off_centre_rotation(B, cfg.second_camera, g)
+            if q_off_second is not None:
+                q_first = q_off if q_off is not None else Q.qidentity((B,))
+                q_off = torch.where(second[:, None], q_off_second, q_first)
         if q_off is not None:  # turn the camera about its centre: the subject moves off-axis
             q_view = Q.qmul(q_off, q_view)
             cam = Q.qrotate(q_off[:, None, None], cam)

@@ -75,7 +75,8 @@ class TrainConfig:
     minutes: float | None = None
     cache_dir: str | None = None
     # Random training cameras: "default" (elevation -10..30 degrees, roll ~4, performer on the
-    # optical axis) or "wide" (`camera.WIDE_CAMERAS`: what people film with, issue 18).
+    # optical axis), "wide" (`camera.WIDE_CAMERAS`: what people film with, issue 18), or
+    # "mixed" (each sample draws one of the two, half and half).
     cameras: str = "default"
     # Share of training windows whose upper body comes from another window
     # (`SamplerConfig.upper_body_swap_probability`); 0 keeps older sample streams.
@@ -239,10 +240,12 @@ class Trainer:
         """The training samples' configuration: the default one, with the chosen cameras."""
         from . import camera as C
 
-        cams = {"default": C.CameraRanges(), "wide": C.WIDE_CAMERAS}
+        cams = {"default": (C.CameraRanges(), None), "wide": (C.WIDE_CAMERAS, None),
+                "mixed": (C.CameraRanges(), C.WIDE_CAMERAS)}
         if config.cameras not in cams:
             raise InputError(f"unknown training cameras {config.cameras!r} (use one of: {', '.join(cams)})")
-        return SamplerConfig(camera=cams[config.cameras], upper_body_swap_probability=config.upper_body_swap)
+        first, second = cams[config.cameras]
+        return SamplerConfig(camera=first, second_camera=second, upper_body_swap_probability=config.upper_body_swap)
 
     def __init__(self, config: TrainConfig, reporter: Reporter | None = None,
                  library: MotionLibrary | None = None, val_library: MotionLibrary | None = None):

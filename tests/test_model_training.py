@@ -316,6 +316,22 @@ def test_wide_cameras_reach_the_training_samples(tmp_path, library):
         Trainer(TrainConfig(data=(), out=str(tmp_path / "x"), cameras="fisheye", **SMALL), library=library)
 
 
+def test_mixed_cameras_split_the_samples_between_the_two_ranges(tmp_path, library):
+    """--cameras mixed: each window is seen by the default or the widened cameras, about half
+    and half. Pitches above the default's 30 degrees come only from the wide half, whose share
+    over 256 windows must be near 0.5 of the wide range's share above 30 (5/8 of -20..60)."""
+    from model import camera as C
+
+    trainer = Trainer(TrainConfig(data=(), out=str(tmp_path), cameras="mixed", **SMALL), library=library)
+    assert trainer.sampler.config.camera == C.CameraRanges()
+    assert trainer.sampler.config.second_camera == C.WIDE_CAMERAS
+    pitch, roll = C.pitch_roll_deg(trainer.sampler.sample(256).up.numpy())
+    high = float(np.mean(pitch > 31.0))  # expected 0.5 * (60 - 31) / 80 = 0.18
+    assert 0.09 < high < 0.28, high
+    # the off-centre turn adds up to atan(0.18) = 10.2 degrees of pitch to the wide half
+    assert pitch.max() < 71.0 and pitch.min() > -31.0
+
+
 def test_generator_scores_pass_the_same_gradient_to_rotations_and_none_to_d(tmp_path, library):
     trainer = Trainer(TrainConfig(data=(), out=str(tmp_path), **SMALL), library=library)
     quats = Q.qnormalize(torch.randn(3, 20, 12, 4)).requires_grad_()
