@@ -107,6 +107,26 @@ def rotate_normalised(uv: np.ndarray, rotation: np.ndarray) -> np.ndarray:
     return rays[..., :2] / depth[..., None]
 
 
+def roll_levelling_turn(up: np.ndarray, keep_deg: float = 0.0) -> np.ndarray:
+    """`(3, 3)` rotation M about the optical axis (Z) such that a virtual camera with
+    p_virtual = M^T p sees world up `up (3,)` (camera frame) with at most `keep_deg` degrees of
+    roll (0: none; a roll within +-keep_deg is left as it is) and its pitch unchanged. As for
+    `rectify_to_subject`, p_real = M p_virtual.
+
+    A turn about the optical axis keeps the image centre where it is (a performer on the axis
+    stays on it), so unlike a turn in pitch it leaves the view inside MotioNet's training
+    cameras (roll ~4 degrees, performer on the axis) whatever the real camera's roll."""
+    ux, uy = float(up[0]), float(up[1])
+    # The roll is -atan2(ux, uy) (`pitch_roll_deg`); M^T = R_z(g) adds g to it.
+    roll = -math.atan2(ux, uy)
+    keep = math.radians(max(float(keep_deg), 0.0))
+    g = -(roll - max(-keep, min(keep, roll)))
+    if g == 0.0:
+        return np.eye(3)
+    c, s = math.cos(g), math.sin(g)
+    return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def up_in_camera(q_world_to_camera: torch.Tensor) -> torch.Tensor:
     """World up (+Y) expressed in the camera frame, `(..., 3)` unit vectors, for world ->
     camera rotations `(..., 4)`."""

@@ -109,6 +109,11 @@ def _window_starts(frames: int) -> list[int]:
     return list(range(0, frames, WINDOW)) or [0]
 
 
+# Roll the virtual camera of `Predictor.level_roll` leaves alone: twice the spread of the
+# training cameras' roll (`camera.CameraRanges.roll_std`, 4 degrees).
+LEVEL_ROLL_KEEP_DEG = 8.0
+
+
 class Predictor:
     """A loaded network plus what inference needs to know about it."""
 
@@ -134,6 +139,13 @@ class Predictor:
         # measured no gain in torso lean (19.4 against 19.2 degrees) and 2 mm more P-MPJPE
         # (bench/bench_world.py, variant "virtual").
         self.rectify = False
+        # Run MotioNet in a virtual camera turned about its optical axis so that the gravity
+        # estimate's roll is at most `level_roll_keep_deg` (`camera.roll_levelling_turn`):
+        # MotioNet was trained with a roll of ~4 degrees, and a camera rolled further shows an
+        # upright body as a leaning one. Needs a gravity network; the result is turned back
+        # into the real camera. keep 8 = twice the training roll's spread.
+        self.level_roll = False
+        self.level_roll_keep_deg = LEVEL_ROLL_KEEP_DEG
         self.last_gravity: GravityEstimate | None = None  # the latest clip's, camera frame
         self.flip_average = flip_average
         self.refine = refine
@@ -287,6 +299,10 @@ class Predictor:
                              if self.gravity is not None and estimate_up else None)
         view_contacts = None if self.contact_net is None else estimate_contacts(self.contact_net, uv_m, conf_m)
         uv_m, turn = C.rectify_to_subject(uv_m, conf_m) if self.rectify else (uv_m, np.eye(3))
+        if self.level_roll and self.last_gravity is not None:
+            level = C.roll_levelling_turn(turn.T @ self.last_gravity.up, self.level_roll_keep_deg)
+            uv_m = np.where((conf_m > 0)[..., None], C.rotate_normalised(uv_m, level.T), 0.0)
+            turn = turn @ level
         bones_u, quats, depth, contacts = self.predict_normalised(uv_m, conf_m, progress)
         if view_contacts is not None:
             contacts = view_contacts

@@ -195,6 +195,58 @@ def test_virtual_camera_turns_an_off_centre_performer_back(predictor):
     assert np.abs(plain.positions() - off.positions()).max() > 1e-3
 
 
+def test_roll_levelling_turn_by_hand():
+    """A camera rolled by 20 degrees (`camera.pitch_roll_deg`'s convention) at a pitch of 30:
+    the levelling turn is the 20-degree turn about the optical axis that takes the roll out
+    and keeps the pitch; an up with no sideways part needs no turn."""
+    p, r = np.radians(30.0), np.radians(20.0)
+    up = np.array([-np.cos(p) * np.sin(r), np.cos(p) * np.cos(r), np.sin(p)])
+    turn = C.roll_levelling_turn(up)
+    np.testing.assert_allclose(turn @ turn.T, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(turn[:, 2], [0.0, 0.0, 1.0], atol=1e-12)  # about the optical axis
+    np.testing.assert_allclose(turn.T @ up, [0.0, np.cos(p), np.sin(p)], atol=1e-12)
+    np.testing.assert_allclose(np.degrees(np.arccos(turn[0, 0])), 20.0, atol=1e-9)
+    np.testing.assert_allclose(C.roll_levelling_turn(np.array([0.0, 0.8, 0.6])), np.eye(3))
+    # keeping 8 degrees: a 20-degree roll is turned by 12 and leaves 8; a 5-degree one stays
+    kept = C.roll_levelling_turn(up, keep_deg=8.0)
+    np.testing.assert_allclose(C.pitch_roll_deg(kept.T @ up), (30.0, 8.0), atol=1e-9)
+    r5 = np.radians(-5.0)
+    small = np.array([-np.cos(p) * np.sin(r5), np.cos(p) * np.cos(r5), np.sin(p)])
+    np.testing.assert_allclose(C.roll_levelling_turn(small, keep_deg=8.0), np.eye(3))
+
+
+def test_levelled_roll_reads_a_rolled_view_as_the_level_one(predictor, monkeypatch):
+    """With `level_roll`, keypoints from a camera rolled by 25 degrees give the motion of the
+    same camera without the roll, turned by the roll (the network sees the same keypoints),
+    when the gravity estimate reports that roll; without it the network reads the rolled view."""
+    from model.gravity import GravityConfig, GravityEstimate, GravityNet
+
+    rng = np.random.default_rng(4)
+    size, focal = (1920, 1080), 1000.0
+    uv = 0.01 * rng.standard_normal((30, 17, 2)) + np.linspace(-0.15, 0.15, 17)[None, :, None] * [0.3, 1.0]
+    p, r = np.radians(35.0), np.radians(25.0)
+    level_up = np.array([0.0, np.cos(p), np.sin(p)])
+    roll = Rotation.from_euler("z", 25.0, degrees=True).as_matrix()  # camera-frame points of the rolled camera
+    rolled_up = roll @ level_up
+    np.testing.assert_allclose(C.pitch_roll_deg(rolled_up), (35.0, 25.0), atol=1e-9)
+    rolled = C.rotate_normalised(uv, roll)
+
+    def keypoints(u):
+        px = C.normalised_to_pixels(u, size, focal)
+        return Keypoints2D(np.concatenate([px, np.ones((30, 17, 1))], axis=-1), 30.0, size)
+
+    pred = I.Predictor(predictor.net, refine=None, gravity=GravityNet(GravityConfig(channels=8, dilations=(1,))))
+    pred.level_roll, pred.level_roll_keep_deg = True, 0.0
+    monkeypatch.setattr(I, "estimate_gravity", lambda *a, **k: GravityEstimate.from_up(level_up))
+    level = pred.predict(keypoints(uv), focal_px=focal)
+    monkeypatch.setattr(I, "estimate_gravity", lambda *a, **k: GravityEstimate.from_up(rolled_up))
+    from_rolled = pred.predict(keypoints(rolled), focal_px=focal)
+    np.testing.assert_allclose(from_rolled.positions(), level.positions() @ roll.T, atol=1e-3)  # 1 mm
+    pred.level_roll = False
+    plain = pred.predict(keypoints(rolled), focal_px=focal)
+    assert np.abs(plain.positions() - from_rolled.positions()).max() > 1e-3
+
+
 def test_folding_batch_norm_keeps_the_network_function():
     """Folded into the convolutions, BatchNorm with non-trivial statistics gives the same outputs
     (float rounding only), leaves no BatchNorm behind, and is refused in training mode."""
