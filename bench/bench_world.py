@@ -11,6 +11,11 @@ Variants (all with the shipped MotioNet weights and the 2D fit):
 - oracle gravity: the true world up (not available to users): the pose's own share of the error;
 - any variant ending in "-planted": without `postprocess.planted` (contacts carried while the
   image shows the foot unmoved, the body slid along its camera ray onto the floor);
+- any variant with "+view" in its name: also `contacts.still_in_view` (a foot still in the
+  image and level with the other one is planted, whatever the depth says);
+- any variant with "+level" in its name: MotioNet in a virtual camera turned about its optical
+  axis to take the gravity estimate's roll beyond 8 degrees out (`Predictor.level_roll`;
+  "+level0": all of it);
 - any variant with "net-contacts" in its name: the contact network (`model.contact_net`,
   `--contacts`) in place of E_Q's contact head, e.g. gravity+net-contacts+contacts.
 
@@ -71,11 +76,20 @@ def main() -> None:
         pred.gravity = load_gravity(Path(a.gravity)) if "gravity" in variant else None
         pred.contact_net = load_contacts(Path(a.contacts)) if "net-contacts" in variant else None
         pred.rectify = variant.startswith("virtual")
+        pred.level_roll = "+level" in variant
+        if "+view" in variant and "@" in variant:  # +view@SPEED:SECONDS: other still_in_view limits
+            from model.postprocess import contacts as PC
+
+            speed, seconds = (float(x) for x in variant.split("@")[1].split(":"))
+            PC.SPEED_VIEW_MPS, PC.VIEW_STILL_MIN_S = speed, seconds
+        if "+level0" in variant:
+            pred.level_roll_keep_deg = 0.0  # every degree of the estimate's roll taken out
         t0 = time.perf_counter()
         clips = [] if a.per_clip else None
         m = evaluate_world(lib, pred, clean=not a.noisy, oracle_gravity=variant == "oracle",
                            motion_contacts="+contacts" in variant or variant == "oracle",
-                           keep_planted=not variant.endswith("-planted"), per_clip=clips)
+                           keep_planted=not variant.endswith("-planted"), view_contacts="+view" in variant,
+                           per_clip=clips)
         results["variants"][name] = {**m.to_dict(), "seconds": round(time.perf_counter() - t0, 1)}
         print(name, json.dumps(results["variants"][name]), flush=True)
         if clips is not None:

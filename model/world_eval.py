@@ -152,7 +152,7 @@ def _keypoints(batch: Batch) -> tuple[Keypoints2D, float]:
 
 
 def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gravity: bool = False,
-                       motion_contacts: bool = True, keep_planted: bool = True) -> dict:
+                       motion_contacts: bool = True, keep_planted: bool = True, view_contacts: bool = False) -> dict:
     """One clip's raw world-frame errors (see the module docstring). oracle_gravity: align with
     the true world up instead of the estimate (an upper bound that isolates the pose's share)."""
     from .postprocess import world as W
@@ -170,7 +170,8 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
         gravity = GravityEstimate.from_up(batch.up[0].numpy().astype(np.float64))
     motion, align = W.to_world(motion, gravity=gravity)
     motion = plant_feet(motion, motion_contacts=motion_contacts, pin=foot_ik, view_axis=align.view_axis(),
-                        camera_centre=align.translation if keep_planted else None).motion
+                        camera_centre=align.translation if keep_planted else None,
+                        view_contacts=view_contacts).motion
     pred = motion.positions()
     true_up = batch.up[0].numpy().astype(np.float64)
 
@@ -258,7 +259,7 @@ def clip_summary(name: str, part: dict) -> dict:
 def evaluate_world(library: MotionLibrary, predictor, clean: bool = True, seed: int = 2020,
                    cameras: C.CameraRanges = C.WIDE_CAMERAS, foot_ik: bool = True,
                    oracle_gravity: bool = False, motion_contacts: bool = True, keep_planted: bool = True,
-                   progress: Callable[[int, int], None] | None = None,
+                   view_contacts: bool = False, progress: Callable[[int, int], None] | None = None,
                    per_clip: list[dict] | None = None) -> WorldMetrics:
     """World-frame metrics of `predictor` over every clip of `library`, each seen by one seeded
     camera of `cameras` (the same cameras for every predictor and run). per_clip: a list that
@@ -268,7 +269,7 @@ def evaluate_world(library: MotionLibrary, predictor, clean: bool = True, seed: 
     parts = []
     for i, clip in enumerate(library.clips):
         parts.append(clip_world_metrics(sampler.sample_clip(clip, clean=clean), predictor, foot_ik, oracle_gravity,
-                                        motion_contacts, keep_planted))
+                                        motion_contacts, keep_planted, view_contacts))
         if per_clip is not None:
             per_clip.append(clip_summary(clip.name, parts[-1]))
         if progress:

@@ -173,3 +173,39 @@ def test_feet_the_slide_puts_back_on_the_floor_are_read_as_contacts():
     # without the camera centre there is no slide, and the lifted feet stay without contact
     unslid = plant_feet(lifted, pin=False, view_axis=view)
     assert (unslid.motion.contacts > 0.5).sum() == 6
+
+
+def test_a_foot_still_in_the_image_is_planted_whatever_its_depth_does():
+    """`contacts.still_in_view`: a standing figure whose depth swings by +-25 % along the high
+    camera's rays (the image does not change; its ankles rise and sink ~0.5 m, far outside the
+    motion rule's height band) has both feet planted in every frame. With the left foot held
+    10 cm up (also still in the image) only the right one is; with the left foot swinging
+    across the view at 1 m/s, the left one is not; a still spell shorter than
+    `VIEW_STILL_MIN_S` is not."""
+    from model.postprocess.contacts import VIEW_STILL_MIN_S, still_and_down, still_in_view
+
+    base = standing(contacts=0.0)
+    k = 1.0 + 0.25 * np.sin(np.linspace(0.0, 2.0 * np.pi, T))
+    swung = along_rays(base, k)
+    rise = swung[:, list(S.FEET), 1] - standing_ankle_height(BONES)
+    assert np.abs(rise).max() > 0.4
+    assert not still_and_down(swung, 30.0, standing_ankle_height(BONES)).all()
+    assert still_in_view(swung, 30.0, HIGH_CAMERA).all()
+
+    left = S.FEET[1]
+    held = base.positions()
+    held[:, left, 1] += 0.10
+    held = HIGH_CAMERA + k[:, None, None] * (held - HIGH_CAMERA)
+    planted = still_in_view(held, 30.0, HIGH_CAMERA)
+    assert planted[:, 0].all() and not planted[:, 1].any()
+
+    swinging = base.positions()
+    swinging[:, left, 0] += 1.0 * np.arange(T) / 30.0  # 1 m/s across the view, on the floor
+    planted = still_in_view(swinging, 30.0, HIGH_CAMERA)
+    assert planted[:, 0].all() and not planted[:, 1].any()
+
+    short = int(VIEW_STILL_MIN_S * 30.0) - 2  # frames still between two swings
+    paused = base.positions()
+    x = np.concatenate([np.arange(25), np.full(short, 25), 25 + np.arange(T - 25 - short)]) / 30.0
+    paused[:, left, 0] += 1.5 * x
+    assert not still_in_view(paused, 30.0, HIGH_CAMERA)[:, 1].any()

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..motion import Motion
-from .contacts import ContactReport, add_motion_contacts
+from .contacts import ContactReport, add_motion_contacts, add_view_contacts
 from .foot_ik import FootIKReport, foot_ik
 from .planted import PlantedReport, keep_planted
 from .world import standing_ankle_height
@@ -25,7 +25,7 @@ class PlantedFeet:
 
 def plant_feet(motion: Motion, on_floor: bool = True, motion_contacts: bool = True,
                pin: bool = True, view_axis: np.ndarray | None = None,
-               camera_centre: np.ndarray | None = None) -> PlantedFeet:
+               camera_centre: np.ndarray | None = None, view_contacts: bool = False) -> PlantedFeet:
     """Contacts and foot IK for a motion placed by `world.to_world` (`on_floor`: its floor is
     Y = 0, so an ankle in contact stands `standing_ankle_height` above it) or left in camera
     space (no floor: no contacts are read from the motion, and each pin keeps its own mean
@@ -43,6 +43,9 @@ def plant_feet(motion: Motion, on_floor: bool = True, motion_contacts: bool = Tr
         motion, contact_report = add_motion_contacts(motion, ground_y, view_axis)
     planted_report = None
     if on_floor and camera_centre is not None:
+        if motion_contacts and view_contacts:
+            motion, in_view = add_view_contacts(motion, camera_centre)
+            contact_report = ContactReport(contact_report.from_network, contact_report.added_from_motion + in_view)
         motion, planted_report = keep_planted(motion, camera_centre, ground_y)
         if motion_contacts:
             # The slide has just put feet that depth error had lifted back on the floor: read
