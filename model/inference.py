@@ -143,7 +143,10 @@ class Predictor:
         # estimate's roll is at most `level_roll_keep_deg` (`camera.roll_levelling_turn`):
         # MotioNet was trained with a roll of ~4 degrees, and a camera rolled further shows an
         # upright body as a leaning one. Needs a gravity network; the result is turned back
-        # into the real camera. keep 8 = twice the training roll's spread.
+        # into the real camera. keep 8 = twice the training roll's spread. Off by default: on
+        # training subjects it lowered the torso lean in three runs of four and missed the
+        # fourth by 0.001 degrees (bench/RESULTS.md section 17b; taking all the roll out: 0.5
+        # degrees lower on CMU 02 + HDM05 bk, 0.03 higher on CMU 01 + HDM05 dg).
         self.level_roll = False
         self.level_roll_keep_deg = LEVEL_ROLL_KEEP_DEG
         self.last_gravity: GravityEstimate | None = None  # the latest clip's, camera frame

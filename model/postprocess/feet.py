@@ -36,7 +36,10 @@ def plant_feet(motion: Motion, on_floor: bool = True, motion_contacts: bool = Tr
     camera_centre `(3,)`: the camera's position in that frame (`WorldAlignment.translation`);
     given, contacts are carried while the image shows the foot unmoved and the body is slid
     along its camera ray onto the floor (`planted.keep_planted`), the motion's contacts are
-    read once more on the slid motion, and then foot IK runs."""
+    read once more on the slid motion, and then foot IK runs. view_contacts: before the slide,
+    also count a foot still in the image and level with the other foot as planted
+    (`contacts.still_in_view`); off by default, because on training subjects it added more
+    false contacts than it found (bench/RESULTS.md section 17c)."""
     ground_y = standing_ankle_height(motion.bones) if on_floor else None
     contact_report = None
     if on_floor and motion_contacts:
