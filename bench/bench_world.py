@@ -28,6 +28,7 @@ Variants (all with the shipped MotioNet weights and the 2D fit):
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import time
 from pathlib import Path
@@ -38,6 +39,7 @@ from model.contact_net import load_contacts  # noqa: E402
 from model.gravity import load_gravity  # noqa: E402
 from model.inference import load_predictor  # noqa: E402
 from model.library import MotionLibrary, build_library  # noqa: E402
+from model.postprocess import contacts as PC  # noqa: E402
 from model.world_eval import evaluate_world  # noqa: E402
 
 
@@ -77,11 +79,10 @@ def main() -> None:
         pred.contact_net = load_contacts(Path(a.contacts)) if "net-contacts" in variant else None
         pred.rectify = variant.startswith("virtual")
         pred.level_roll = "+level" in variant
+        view_rule = PC.still_in_view
         if "+view" in variant and "@" in variant:  # +view@SPEED:SECONDS: other still_in_view limits
-            from model.postprocess import contacts as PC
-
             speed, seconds = (float(x) for x in variant.split("@")[1].split(":"))
-            PC.SPEED_VIEW_MPS, PC.VIEW_STILL_MIN_S = speed, seconds
+            PC.still_in_view = functools.partial(view_rule, speed_tol=speed, min_seconds=seconds)
         if "+level0" in variant:
             pred.level_roll_keep_deg = 0.0  # every degree of the estimate's roll taken out
         t0 = time.perf_counter()
@@ -90,6 +91,7 @@ def main() -> None:
                            motion_contacts="+contacts" in variant or variant == "oracle",
                            keep_planted=not variant.endswith("-planted"), view_contacts="+view" in variant,
                            per_clip=clips)
+        PC.still_in_view = view_rule  # this variant's limits end with it
         results["variants"][name] = {**m.to_dict(), "seconds": round(time.perf_counter() - t0, 1)}
         print(name, json.dumps(results["variants"][name]), flush=True)
         if clips is not None:

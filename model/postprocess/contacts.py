@@ -34,6 +34,7 @@ from scipy.ndimage import uniform_filter1d
 from .. import skeleton as S
 from ..mocap.features import CONTACT_HEIGHT_M, odd_window_frames
 from ..motion import Motion
+from .foot_ik import clean_contacts
 
 ABOVE_TOLERANCE_M = 2.0 * CONTACT_HEIGHT_M  # 40 mm above the standing ankle height
 BELOW_TOLERANCE_M = 4.0 * CONTACT_HEIGHT_M  # 80 mm below it
@@ -41,7 +42,6 @@ SPEED_TOLERANCE_MPS = 0.3
 SPEED_WINDOW_S = 0.3
 DEPTH_SPEED_WEIGHT = 0.25  # how much motion along the camera's viewing ray counts
 VIEW_STILL_MIN_S = 0.5  # `still_in_view`: a foot still in the image this long is planted
-SPEED_VIEW_MPS = SPEED_TOLERANCE_MPS  # `still_in_view`'s across-ray speed limit
 
 
 @dataclass(frozen=True)
@@ -122,20 +122,9 @@ def still_and_down(positions: np.ndarray, fps: float, ground_ankle_y: float,
     return near & (mean_foot_speed(feet, fps, view_axis) < speed_tol)
 
 
-def _runs_at_least(mask: np.ndarray, frames: int) -> np.ndarray:
-    """`mask (T, K)` bool with every run of True shorter than `frames` along axis 0 cleared."""
-    out = np.zeros_like(mask)
-    for k in range(mask.shape[1]):
-        edges = np.flatnonzero(np.diff(np.concatenate([[0], mask[:, k].astype(np.int8), [0]])))
-        for start, stop in zip(edges[::2], edges[1::2]):
-            if stop - start >= frames:
-                out[start:stop, k] = True
-    return out
-
-
 def still_in_view(positions: np.ndarray, fps: float, camera_centre: np.ndarray,
-                  speed_tol: float | None = None, above_lower_m: float = ABOVE_TOLERANCE_M,
-                  min_seconds: float | None = None) -> np.ndarray:
+                  speed_tol: float = SPEED_TOLERANCE_MPS, above_lower_m: float = ABOVE_TOLERANCE_M,
+                  min_seconds: float = VIEW_STILL_MIN_S) -> np.ndarray:
     """`(T, 2)` bool: the (right, left) ankle of world positions `(T, 17, 3)` metres holds still
     across its camera ray (from `camera_centre (3,)`; motion along the ray, which the view does
     not see, not counted; averaged over `speed_window_frames`) below `speed_tol` m/s, lies at
@@ -147,8 +136,6 @@ def still_in_view(positions: np.ndarray, fps: float, camera_centre: np.ndarray,
     test here depends on that depth: the image shows whether the foot moves, and a depth error
     shifts both ankles alike, so their height difference holds. A foot held up in the air
     stands above the other; the length limit leaves short pauses of a swing alone."""
-    speed_tol = SPEED_VIEW_MPS if speed_tol is None else speed_tol  # None: the module's limits
-    min_seconds = VIEW_STILL_MIN_S if min_seconds is None else min_seconds
     feet = np.asarray(positions, dtype=np.float64)[:, list(S.FEET)]
     T = feet.shape[0]
     if T < 2:
@@ -158,7 +145,10 @@ def still_in_view(positions: np.ndarray, fps: float, camera_centre: np.ndarray,
     speed = uniform_filter1d(speed, size=speed_window_frames(fps), axis=0, mode="nearest")
     height = feet[..., 1]
     low = (height - height.min(axis=1, keepdims=True)) < above_lower_m
-    return _runs_at_least((speed < speed_tol) & low, max(int(round(min_seconds * fps)), 1))
+    planted = (speed < speed_tol) & low
+    shortest = max(int(round(min_seconds * fps)), 1)  # runs shorter than this are dropped
+    return np.stack([clean_contacts(planted[:, k], max_gap_frames=0, max_blip_frames=shortest - 1)
+                     for k in range(2)], axis=1)
 
 
 def add_view_contacts(motion: Motion, camera_centre: np.ndarray, threshold: float = 0.5) -> tuple[Motion, int]:
