@@ -97,7 +97,8 @@ def batched_windows(pred, uv: np.ndarray, conf: np.ndarray, batch: int):
 
     from model import inference as I
 
-    net, m, W = pred.net, pred.margin, I.WINDOW
+    net, W = pred.net, I.WINDOW
+    m = I.receptive_field(net.config) + 8  # the margin `Predictor._predict_batch` uses
     with torch.no_grad():
         x = net.encode(torch.tensor(uv, dtype=torch.float32)[None], torch.tensor(conf, dtype=torch.float32)[None])
         T = x.shape[2]

@@ -16,11 +16,13 @@ Variants (all with the shipped MotioNet weights and the 2D fit):
 - any variant with "+level" in its name: MotioNet in a virtual camera turned about its optical
   axis to take the gravity estimate's roll beyond 8 degrees out (`Predictor.level_roll`;
   "+level0": all of it);
+- any variant with "+rule@SPEED:ABOVE_MM": the motion rule (`contacts.still_and_down`) with
+  those limits (m/s, mm above the standing ankle height);
 - any variant with "net-contacts" in its name: the contact network (`model.contact_net`,
   `--contacts`) in place of E_Q's contact head, e.g. gravity+net-contacts+contacts.
 
     python bench/bench_world.py --val ../shared/data/mocap/val --cache cache/mocap \\
-        [--gravity weights/gravity_default.pt] [--contacts RUN/contacts.pt] [--subjects S ...]
+        [--gravity weights/gravity_default.pt] [--contacts RUN/contacts.pt] [--high-view W|none] [--subjects S ...]
         [--contact-thresholds 0.5,0.3] [--every N] [--max-clips N] [--noisy] [--per-clip] \
         --json bench/results/world.json
 """
@@ -50,6 +52,9 @@ def main() -> None:
     ap.add_argument("--weights", default=None)
     ap.add_argument("--gravity", default="weights/gravity_default.pt")
     ap.add_argument("--contacts", default="weights/contacts_default.pt", help="contact network weights")
+    ap.add_argument("--high-view", default=None, metavar="WEIGHTS|none",
+                    help="the network for clips filmed from above (model.view_experts); default: the shipped "
+                         "one beside the shipped weights, none with --weights")
     ap.add_argument("--max-clips", type=int, default=0)
     ap.add_argument("--subjects", nargs="*", default=None, help="only these subjects' clips (e.g. of the training split)")
     ap.add_argument("--contact-thresholds", default="0.5",
@@ -68,14 +73,17 @@ def main() -> None:
         clips = clips[: a.max_clips]
     lib = MotionLibrary(clips=tuple(clips))
     results = {"cpu": cpu_name(), "clips": len(lib.clips), "frames": lib.num_frames, "clean": not a.noisy, "fit": a.fit,
-               "gravity_weights": a.gravity, "contact_weights": a.contacts, "variants": {}}
+               "gravity_weights": a.gravity, "contact_weights": a.contacts, "high_view_weights": a.high_view, "variants": {}}
     runs = [(v, float(t)) for v in a.variants.split(",") for t in a.contact_thresholds.split(",")]
     for variant, threshold in runs:
         name = variant if threshold == 0.5 else f"{variant}@{threshold:g}"
-        pred = load_predictor(Path(a.weights) if a.weights else None, gravity_weights=None)
+        pred = load_predictor(Path(a.weights) if a.weights else None, gravity_weights=None,
+                              high_view_weights=a.high_view)
         pred.contact_threshold = threshold
         pred.refine = common.refine_config(a.fit)
-        pred.gravity = load_gravity(Path(a.gravity)) if "gravity" in variant else None
+        # The oracle aligns with the true up, but its network is still chosen by the estimate
+        # (`model.view_experts`), as a user's would be: so it isolates the pose's own error.
+        pred.gravity = load_gravity(Path(a.gravity)) if "gravity" in variant or variant == "oracle" else None
         pred.contact_net = load_contacts(Path(a.contacts)) if "net-contacts" in variant else None
         pred.rectify = variant.startswith("virtual")
         pred.level_roll = "+level" in variant
@@ -83,6 +91,10 @@ def main() -> None:
         if "+view" in variant and "@" in variant:  # +view@SPEED:SECONDS: other still_in_view limits
             speed, seconds = (float(x) for x in variant.split("@")[1].split(":"))
             PC.still_in_view = functools.partial(view_rule, speed_tol=speed, min_seconds=seconds)
+        rule = PC.still_and_down
+        if "+rule@" in variant:  # +rule@SPEED:ABOVE_MM: other still_and_down limits
+            speed, above = (float(x) for x in variant.split("+rule@")[1].split("+")[0].split(":"))
+            PC.still_and_down = functools.partial(rule, speed_tol=speed, above_tol=above / 1000.0)
         if "+level0" in variant:
             pred.level_roll_keep_deg = 0.0  # every degree of the estimate's roll taken out
         t0 = time.perf_counter()
@@ -91,7 +103,7 @@ def main() -> None:
                            motion_contacts="+contacts" in variant or variant == "oracle",
                            keep_planted=not variant.endswith("-planted"), view_contacts="+view" in variant,
                            per_clip=clips)
-        PC.still_in_view = view_rule  # this variant's limits end with it
+        PC.still_in_view, PC.still_and_down = view_rule, rule  # this variant's limits end with it
         results["variants"][name] = {**m.to_dict(), "seconds": round(time.perf_counter() - t0, 1)}
         print(name, json.dumps(results["variants"][name]), flush=True)
         if clips is not None:

@@ -40,6 +40,11 @@ class CameraRanges:
 # length is the image diagonal (|u| <= 0.4, |v| <= 0.22 of the focal length at the frame edge).
 WIDE_CAMERAS = CameraRanges(elevation=(-20.0, 60.0), roll_uniform=15.0, off_centre=(0.35, 0.18))
 
+# The high half of those: a camera looking down 20-60 degrees, for a network that only sees
+# clips whose estimated pitch lies above the default training cameras' top (30 degrees,
+# `model.view_experts`); the 10 degrees below that cover the gravity estimate's error.
+HIGH_CAMERAS = CameraRanges(elevation=(20.0, 60.0), roll_uniform=15.0, off_centre=(0.35, 0.18))
+
 
 def _axis_angle_quat(axis: tuple[float, float, float], angle: torch.Tensor) -> torch.Tensor:
     half = 0.5 * angle

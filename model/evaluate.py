@@ -33,6 +33,7 @@ from scipy.stats import wasserstein_distance
 from . import kinematics as K
 from . import skeleton as S
 from .inference import Predictor
+from .view_experts import HIGH_VIEW_NETWORK
 from .library import MotionLibrary
 from .sampler import Batch, Sampler, SamplerConfig
 from .world_eval import WorldMetrics, evaluate_world, f1
@@ -80,6 +81,10 @@ class EvaluationReport:
     # regression on squats or lying down is not averaged away by the long dances.
     subsets_clean: dict[str, "SubsetMetrics"] = field(default_factory=dict)
     subsets_noisy: dict[str, "SubsetMetrics"] = field(default_factory=dict)
+    # The high-view network (`model.view_experts`) beside `weights`, if any, and how many clips
+    # it ran, {"clean": n, "noisy": n}: the cameras here are the default training ones, so few.
+    high_view_weights: str = ""
+    high_view_clips: dict[str, int] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -272,11 +277,13 @@ def evaluate(library: MotionLibrary, predictor: "Predictor | PositionPredictor",
     groups: dict[bool, dict[str, SubsetMetrics]] = {}
     total = (4 if world else 2) * len(library.clips)
     done = 0
+    high_view_clips = {"clean": 0, "noisy": 0}
     for clean in (True, False):
         sampler = Sampler(library, cfg, seed=seed)  # same cameras for clean and noisy
         parts = []
         for clip in library.clips:
             parts.append(_clip_metrics(sampler.sample_clip(clip, clean=clean), predictor))
+            high_view_clips["clean" if clean else "noisy"] += getattr(predictor, "last_network", "") == HIGH_VIEW_NETWORK
             done += 1
             if progress:
                 progress(done, total)
@@ -299,5 +306,7 @@ def evaluate(library: MotionLibrary, predictor: "Predictor | PositionPredictor",
         skipped=tuple((str(s.path), s.reason) for s in library.skipped),
         world_clean=worlds.get(True), world_noisy=worlds.get(False),
         subsets_clean=groups[True], subsets_noisy=groups[False],
+        high_view_weights=getattr(getattr(predictor, "high_view", None), "source", ""),
+        high_view_clips=high_view_clips,
     )
 

@@ -41,6 +41,8 @@ from .motion import Motion, transform_motion
 from .quaternion import np_qcontinuous
 from .network import MotioNet, fold_batch_norm, receptive_field
 from .refine import RefineConfig, RefinedMotion, refine_to_keypoints
+from .view_experts import (DEFAULT_HIGH_VIEW_WEIGHTS, DEFAULT_NETWORK, HIGH_VIEW_NETWORK, HighViewNetwork,
+                           load_high_view, network_for_pitch)
 
 DEFAULT_HEIGHT_M = 1.75
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[1] / "weights" / "motionet_default.pt"
@@ -120,15 +122,19 @@ class Predictor:
     def __init__(self, net: MotioNet, source: str = "", metadata: dict | None = None,
                  backend: str | None = None, flip_average: bool = True,
                  refine: RefineConfig | None = RefineConfig(), gravity: GravityNet | None = None,
-                 contact_net: ContactNet | None = None):
+                 contact_net: ContactNet | None = None, high_view: HighViewNetwork | None = None):
         """backend: "torch", "onnx" or "auto"; None reads $MOTIONET_BACKEND (default "torch").
         flip_average: also run the mirrored clip and average (see `predict_normalised`).
         refine: fit the outputs to the input 2D (`model.refine`); None = network outputs only.
         gravity: a `model.gravity` network; `predict` then estimates each clip's world up
         (`last_gravity`), which world alignment uses when the feet give no floor.
         contact_net: a `model.contact_net` network; its contact probabilities then replace those
-        of E_Q's head."""
+        of E_Q's head.
+        high_view: a second MotioNet for clips whose estimated camera pitch lies above its
+        threshold (`model.view_experts`); needs `gravity`. `last_network` names the one used."""
         self.net = net.eval()
+        self.high_view = high_view
+        self.last_network = DEFAULT_NETWORK
         self.gravity = gravity
         self.contact_net = contact_net
         # The probability that counts as a contact; every later step reads p > 0.5, so the
@@ -155,36 +161,50 @@ class Predictor:
         self.last_refinement: RefinedMotion | None = None  # what the latest clip's fit did
         self.source = source
         self.metadata = metadata or {}
-        self.margin = receptive_field(net.config) + 8
         chosen = (backend or os.environ.get(BACKEND_ENV) or DEFAULT_BACKEND).strip().lower()
         if chosen not in BACKENDS:
             raise InputError(f"unknown network backend {chosen!r} (backend / ${BACKEND_ENV}); "
                              f"choose one of: {', '.join(BACKENDS)}")
         self.backend = chosen
         self.last_backend = ""  # what the latest predict_normalised ran on: "torch" or "onnx"
-        self._onnx = None
-        self._onnx_error: Exception | None = None
+        self._onnx: dict[int, object] = {}  # id(network) -> its onnxruntime backend
+        self._onnx_error: dict[int, Exception] = {}
 
-    def _onnx_for(self, frames: int):
-        """The onnxruntime backend when this clip should use it, else None (torch)."""
+    def _onnx_for(self, frames: int, net: MotioNet):
+        """The onnxruntime backend of `net` when this clip should use it, else None (torch)."""
         if self.backend == "torch" or (self.backend == "auto" and frames < ONNX_MIN_FRAMES):
             return None
-        if self._onnx is None and self._onnx_error is None:
+        key = id(net)
+        if key not in self._onnx and key not in self._onnx_error:
             try:
                 from .onnx_backend import load_backend
 
-                self._onnx = load_backend(self.net)
+                self._onnx[key] = load_backend(net)
             except Exception as exc:  # noqa: BLE001  no onnxruntime, export or check failed
-                self._onnx_error = exc
-        if self._onnx is None and self.backend == "onnx":
-            raise RuntimeError(f"the onnx backend is unavailable: {self._onnx_error}") from self._onnx_error
-        return self._onnx
+                self._onnx_error[key] = exc
+        if key not in self._onnx and self.backend == "onnx":
+            error = self._onnx_error[key]
+            raise RuntimeError(f"the onnx backend is unavailable: {error}") from error
+        return self._onnx.get(key)
+
+    def network_for(self, uv: np.ndarray, confidence: np.ndarray,
+                    gravity: GravityEstimate | None = None) -> MotioNet:
+        """The network that runs this clip (`model.view_experts.network_for_pitch`), and its name
+        in `last_network`. gravity: the clip's estimate in the real camera; None estimates it
+        from uv `(T, 17, 2)` and confidence `(T, 17)` (real camera, MODEL_FPS) when a high-view
+        network is loaded."""
+        if self.high_view is not None and gravity is None and self.gravity is not None:
+            gravity = estimate_gravity(self.gravity, uv, confidence)
+        self.last_network = network_for_pitch(None if gravity is None else gravity.pitch_deg, self.high_view)
+        return self.high_view.net if self.last_network == HIGH_VIEW_NETWORK else self.net
 
     def predict_normalised(self, uv: np.ndarray, confidence: np.ndarray,
-                           progress: Callable[[int, int], None] | None = None):
+                           progress: Callable[[int, int], None] | None = None,
+                           gravity: GravityEstimate | None = None):
         """Raw network outputs for one clip at MODEL_FPS: uv `(T, 17, 2)` normalised image
         coordinates, confidence `(T, 17)` -> bones `(10,)` units, quats `(T, 12, 4)`,
-        depth `(T,)` units, contact probabilities `(T, 2)`.
+        depth `(T,)` units, contact probabilities `(T, 2)`. The network is chosen by
+        `network_for` (gravity: the clip's estimate, if already made).
 
         With `flip_average` the clip is also run mirrored (u -> -u, left and right swapped) and
         the mirrored-back outputs are averaged with the direct ones: the network was trained on
@@ -193,14 +213,15 @@ class Predictor:
 
         With `refine` the result is then fitted to `uv` (`model.refine.refine_to_keypoints`);
         progress counts the network's windows and then the fit's iterations."""
+        net = self.network_for(uv, confidence, gravity)
         fit = self.refine is not None and self.refine.iterations > 0
         steps = len(_window_starts(uv.shape[0]))
         total = steps + (self.refine.iterations if fit else 0)
         net_progress = (lambda done, _n: progress(done, total)) if progress else None
         if not self.flip_average:
-            outputs = tuple(a[0] for a in self._predict_batch(uv[None], confidence[None], net_progress))
+            outputs = tuple(a[0] for a in self._predict_batch(uv[None], confidence[None], net, net_progress))
         else:  # one batch of two clips: the direct one and its mirror image
-            out = self._predict_batch(*with_mirror_image(uv, confidence), net_progress)
+            out = self._predict_batch(*with_mirror_image(uv, confidence), net, net_progress)
             outputs = average_with_mirrored(tuple(a[0] for a in out), tuple(a[1] for a in out))
         self.last_refinement = None
         if not fit:
@@ -213,18 +234,20 @@ class Predictor:
         return refined.bones, refined.quats, refined.depth, contacts
 
     @torch.no_grad()
-    def _predict_batch(self, uv: np.ndarray, confidence: np.ndarray,
+    def _predict_batch(self, uv: np.ndarray, confidence: np.ndarray, net: MotioNet,
                        progress: Callable[[int, int], None] | None = None):
-        """`predict_normalised` for B clips of equal length at once: `(B, T, 17, 2)`, `(B, T, 17)`
-        -> bones `(B, 10)`, quats `(B, T, 12, 4)`, depth `(B, T)`, contacts `(B, T, 2)`. Windows of
-        WINDOW frames plus a receptive-field margin keep memory flat; the result equals one pass."""
+        """`predict_normalised` by `net` for B clips of equal length at once: `(B, T, 17, 2)`,
+        `(B, T, 17)` -> bones `(B, 10)`, quats `(B, T, 12, 4)`, depth `(B, T)`, contacts `(B, T, 2)`.
+        Windows of WINDOW frames plus a receptive-field margin keep memory flat; the result
+        equals one pass."""
         B, T = uv.shape[:2]
+        margin = receptive_field(net.config) + 8
         uv_t = torch.tensor(uv, dtype=torch.float32)
         conf_t = torch.tensor(confidence, dtype=torch.float32)
-        x = self.net.encode(uv_t, conf_t)
-        onnx = self._onnx_for(T)
+        x = net.encode(uv_t, conf_t)
+        onnx = self._onnx_for(T, net)
         if onnx is None:
-            body, rotation = self.net.skeleton.body, self.net.rotation
+            body, rotation = net.skeleton.body, net.rotation
         else:  # the exported graphs take one clip at a time
             def body(xw: torch.Tensor) -> torch.Tensor:
                 return torch.cat([torch.from_numpy(onnx.skeleton_body(xw[i : i + 1].numpy())) for i in range(B)])
@@ -237,14 +260,14 @@ class Predictor:
         pooled = None
         for s in starts:  # max over windows of the interior = max over the whole clip
             e = min(T, s + WINDOW)
-            lo, hi = max(0, s - self.margin), min(T, e + self.margin)
+            lo, hi = max(0, s - margin), min(T, e + margin)
             h = body(x[:, :, lo:hi])[:, :, s - lo : e - lo].amax(dim=2)
             pooled = h if pooled is None else torch.maximum(pooled, h)
-        bones = self.net.skeleton.bones_from_pooled(pooled)
+        bones = net.skeleton.bones_from_pooled(pooled)
         quats, depth, logits = [], [], []
         for n, s in enumerate(starts):
             e = min(T, s + WINDOW)
-            lo, hi = max(0, s - self.margin), min(T, e + self.margin)
+            lo, hi = max(0, s - margin), min(T, e + margin)
             q, d, c = rotation(x[:, :, lo:hi], bones)
             quats.append(q[:, s - lo : e - lo])
             depth.append(d[:, s - lo : e - lo])
@@ -306,7 +329,7 @@ class Predictor:
             level = C.roll_levelling_turn(turn.T @ self.last_gravity.up, self.level_roll_keep_deg)
             uv_m = np.where((conf_m > 0)[..., None], C.rotate_normalised(uv_m, level.T), 0.0)
             turn = turn @ level
-        bones_u, quats, depth, contacts = self.predict_normalised(uv_m, conf_m, progress)
+        bones_u, quats, depth, contacts = self.predict_normalised(uv_m, conf_m, progress, gravity=self.last_gravity)
         if view_contacts is not None:
             contacts = view_contacts
         contacts = shift_contact_threshold(contacts, self.contact_threshold)
@@ -334,11 +357,15 @@ class Predictor:
 
 
 def load_predictor(weights: Path | None = None, backend: str | None = None, refine: bool = True,
-                   gravity_weights: Path | None = None, contact_weights: Path | None = None) -> Predictor:
+                   gravity_weights: Path | None = None, contact_weights: Path | None = None,
+                   high_view_weights: Path | str | None = None) -> Predictor:
     """Load shipped weights (default) or any motionet checkpoint/weights file; `backend` as
     for `Predictor`; refine=False: network outputs only (no `model.refine` fit).
     gravity_weights, contact_weights: a `model.gravity` and a `model.contact_net` network
-    (default: the shipped ones, when installed)."""
+    (default: the shipped ones, when installed).
+    high_view_weights: the network for high cameras (`model.view_experts`); None = the shipped
+    one, but only beside the shipped main weights (a user's own network is not paired with a
+    network trained for another skeleton); "none" = no high-view network."""
     path = Path(weights) if weights is not None else DEFAULT_WEIGHTS
     if weights is None and not path.exists():
         raise InputError("the default weights are missing from this installation (weights/); pass --weights", path)
@@ -348,5 +375,15 @@ def load_predictor(weights: Path | None = None, backend: str | None = None, refi
     gravity = load_gravity(g_path) if (gravity_weights is not None or g_path.exists()) else None
     c_path = DEFAULT_CONTACT_WEIGHTS if contact_weights is None else Path(contact_weights)
     contact_net = load_contacts(c_path) if (contact_weights is not None or c_path.exists()) else None
+    high_view = None
+    if high_view_weights is None:
+        if weights is None and DEFAULT_HIGH_VIEW_WEIGHTS.exists() and gravity is not None:
+            high_view = load_high_view(DEFAULT_HIGH_VIEW_WEIGHTS, net)
+    elif str(high_view_weights).lower() != "none":
+        if gravity is None:
+            raise InputError("a high-view network is chosen by the gravity estimate, and no gravity network is "
+                             "installed", Path(high_view_weights))
+        high_view = load_high_view(Path(high_view_weights), net)
     return Predictor(net, source=str(path), metadata=obj.get("metadata", {}), backend=backend,
-                     refine=RefineConfig() if refine else None, gravity=gravity, contact_net=contact_net)
+                     refine=RefineConfig() if refine else None, gravity=gravity, contact_net=contact_net,
+                     high_view=high_view)

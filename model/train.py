@@ -76,7 +76,8 @@ class TrainConfig:
     cache_dir: str | None = None
     # Random training cameras: "default" (elevation -10..30 degrees, roll ~4, performer on the
     # optical axis), "wide" (`camera.WIDE_CAMERAS`: what people film with, issue 18), or
-    # "mixed" (each sample draws one of the two, half and half).
+    # "mixed" (each sample draws one of the two, half and half), or "high"
+    # (`camera.HIGH_CAMERAS`: looking down 20-60 degrees, for a high-view network).
     cameras: str = "default"
     # Share of training windows whose upper body comes from another window
     # (`SamplerConfig.upper_body_swap_probability`); 0 keeps older sample streams.
@@ -241,7 +242,7 @@ class Trainer:
         from . import camera as C
 
         cams = {"default": (C.CameraRanges(), None), "wide": (C.WIDE_CAMERAS, None),
-                "mixed": (C.CameraRanges(), C.WIDE_CAMERAS)}
+                "mixed": (C.CameraRanges(), C.WIDE_CAMERAS), "high": (C.HIGH_CAMERAS, None)}
         if config.cameras not in cams:
             raise InputError(f"unknown training cameras {config.cameras!r} (use one of: {', '.join(cams)})")
         first, second = cams[config.cameras]

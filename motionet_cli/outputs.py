@@ -41,6 +41,7 @@ def write_outputs(
     keypoints_dir: Path | None = None,
     keypoints_stem: str | None = None,
     world_alignment: WorldAlignment | None = None,
+    network: str = "",
 ) -> tuple[Path, ...]:
     """Export `motion` to every output (and the keypoints as OpenPose JSON), all or nothing.
 
@@ -52,7 +53,7 @@ def write_outputs(
     them after the video. Returns every path written, outputs first.
     """
     return write_people_outputs([PersonOutputs(motion, tuple(outputs), keypoints, keypoints_dir, keypoints_stem,
-                                               world_alignment)], units)[0]
+                                               world_alignment, network)], units)[0]
 
 
 @dataclass(frozen=True)
@@ -65,6 +66,9 @@ class PersonOutputs:
     keypoints_dir: Path | None = None
     keypoints_stem: str | None = None
     world_alignment: WorldAlignment | None = None  # how the world frame was found (NPZ metadata)
+    # Which MotioNet lifted it (`MotionReport.network`), kept beside the world frame in the NPZ's
+    # JSON as "network", because the gravity estimate chose it.
+    network: str = ""
 
 
 def write_people_outputs(people: Sequence[PersonOutputs], units: str) -> list[tuple[Path, ...]]:
@@ -81,6 +85,8 @@ def write_people_outputs(people: Sequence[PersonOutputs], units: str) -> list[tu
                 stage = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent))
                 staging.append(stage)
                 world = None if person.world_alignment is None else person.world_alignment.to_dict()
+                if world is not None and person.network:
+                    world["network"] = person.network
                 export_motion(person.motion, stage / target.name, units=units, world=world)
                 written = sorted(stage.iterdir(), key=lambda p: (p.name != target.name, p.name))
                 moves.extend((p, target.parent / p.name) for p in written)

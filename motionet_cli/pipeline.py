@@ -145,6 +145,9 @@ class MotionReport:
     # The fit to the 2D keypoints: mean reprojection residual before and after, in units of
     # the clip's 2D body scale; None with --no-refine.
     reprojection: tuple[float, float] | None = None
+    # Which MotioNet lifted the clip (`model.view_experts`): "default", or "high-view" for a
+    # camera estimated to look down more than 30 degrees; "" when the predictor does not say.
+    network: str = ""
 
 
 @dataclass(frozen=True)
@@ -216,12 +219,13 @@ def resolve_focal(focal_px: float | None, image_size: tuple[int, int]) -> tuple[
     return float(default_focal_px(image_size)), True
 
 
-def load_predictor(weights: Path | None, refine: bool = True) -> Predictor:
+def load_predictor(weights: Path | None, refine: bool = True, high_view: str | None = None) -> Predictor:
     """The network, ready for `predict` (InputError for unusable weights); refine=False skips
-    the fit to the 2D keypoints (`model.refine`)."""
+    the fit to the 2D keypoints (`model.refine`); high_view: the high-view network's file,
+    "none", or None for the default (`model.inference.load_predictor`)."""
     from model.inference import load_predictor as _load
 
-    return _load(weights, refine=refine)
+    return _load(weights, refine=refine, high_view_weights=high_view)
 
 
 def estimate_motion(
@@ -254,7 +258,8 @@ def estimate_motions(
         t0 = time.perf_counter()
         motion, rescaled = _lift(kp, predictor, height_m, focal_px, reporter, estimate_up=not options.camera_space)
         gravity = getattr(predictor, "last_gravity", None)  # this person's, read before the next lift
-        lifted.append((motion, rescaled, focal_px, focal_default, _reprojection(predictor), gravity,
+        network = getattr(predictor, "last_network", "")
+        lifted.append((motion, rescaled, focal_px, focal_default, _reprojection(predictor), network, gravity,
                        time.perf_counter() - t0))
 
     from model.postprocess import world
@@ -268,7 +273,7 @@ def estimate_motions(
         placed, alignment = world.to_world_shared(motions, gravity=gravity)
     place_s = (time.perf_counter() - t1) / len(motions)
     out = []
-    for motion, (_, rescaled, focal_px, focal_default, reprojection, _, net_s) in zip(placed, lifted, strict=True):
+    for motion, (_, rescaled, focal_px, focal_default, reprojection, network, _, net_s) in zip(placed, lifted, strict=True):
         t2 = time.perf_counter()
         from model.postprocess.feet import plant_feet
 
@@ -292,6 +297,7 @@ def estimate_motions(
             contact_report=contact_report,
             planted_report=feet.planted_report,
             reprojection=reprojection,
+            network=network,
         )
         out.append((motion, report, net_s, place_s + time.perf_counter() - t2))
     if not options.camera_space:  # sliding onto the floor may have moved the first root off X = Z = 0
@@ -448,7 +454,7 @@ def run_video(
     t2 = time.perf_counter()
     exported, edit_report = edit_for_export(motion, options)
     outputs = write_outputs(exported, job.outputs, options.units, kp, job.keypoints_dir, job.input.stem,
-                            world_alignment=report.world_alignment)
+                            world_alignment=report.world_alignment, network=report.network)
     outputs += write_views(job, motion, kp, report, reporter, video=job.input)
     t3 = time.perf_counter()
 
@@ -510,7 +516,7 @@ def run_video_people(
     edited = [edit_for_export(motion, options) for motion, *_ in estimated]
     people = [PersonOutputs(exported, person_paths(job.outputs, k), kp,
                             None if job.keypoints_dir is None else job.keypoints_dir / f"person{k}",
-                            f"{job.input.stem}_person{k}", report.world_alignment)
+                            f"{job.input.stem}_person{k}", report.world_alignment, report.network)
               for k, (kp, (exported, _), (_, report, *_)) in enumerate(zip(kps, edited, estimated, strict=True),
                                                                        start=1)]
     written = write_people_outputs(people, options.units)
@@ -562,7 +568,8 @@ def run_keypoints(
 
     t2 = time.perf_counter()
     exported, edit_report = edit_for_export(motion, options)
-    outputs = write_outputs(exported, job.outputs, options.units, world_alignment=report.world_alignment)
+    outputs = write_outputs(exported, job.outputs, options.units, world_alignment=report.world_alignment,
+                            network=report.network)
     outputs += write_views(job, motion, kp, report, reporter)
     t3 = time.perf_counter()
     return PipelineResult(

@@ -9,6 +9,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from model import skeleton as S
+from model.view_experts import HIGH_VIEW_MIN_PITCH_DEG
 
 from .pipeline import PipelineResult
 
@@ -110,6 +111,8 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
             rows.append(("camera (estimated)", line))
     else:
         rows.append(("space", "camera (--camera-space)"))
+    if getattr(r, "network", "") == "high-view":
+        rows.append(("network", f"the high-view network (camera estimated to look down more than {HIGH_VIEW_MIN_PITCH_DEG:.0f}°)"))
     contacts = getattr(r, "contact_report", None)
     if contacts is not None:
         rows.append(("foot contacts", f"{contacts.from_network} (frame, foot) from the network, "

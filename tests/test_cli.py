@@ -482,7 +482,7 @@ def test_real_sigint_in_a_child_process(tmp_path):
         "class Slow:\n"
         "    def predict(self, kp, **kw):\n"
         "        sys.stderr.write('READY\\n'); sys.stderr.flush(); time.sleep(60)\n"
-        "P.load_predictor = lambda weights, refine=True: Slow()\n"
+        "P.load_predictor = lambda weights, refine=True, high_view=None: Slow()\n"
         f"sys.exit(A.main(['keypoints', {str(tmp_path / 'kp')!r}, '-o', {str(tmp_path / 'a.bvh')!r}, '--fps', '30']))\n"
     )
     write_openpose_folder(tmp_path / "kp", 3)
@@ -609,6 +609,23 @@ def test_missing_weights_file(tmp_path, capsys, predictor):
     folder = write_openpose_folder(tmp_path / "kp", 3)
     code, _, err = run(capsys, "keypoints", folder, "-o", tmp_path / "a.bvh", "--fps", "30", "--weights", tmp_path / "w.pt")
     assert_one_line_error(code, err, str(tmp_path / "w.pt"), "no such file")
+
+
+def test_high_view_option_reaches_the_loader(tmp_path, capsys, monkeypatch, predictor):
+    """--high-view: a missing file is a one-line error before any work; "none" and a file are
+    handed to the network loader as given."""
+    import motionet_cli.pipeline as P
+
+    folder = write_openpose_folder(tmp_path / "kp", 3)
+    code, _, err = run(capsys, "keypoints", folder, "-o", tmp_path / "a.bvh", "--fps", "30", "--high-view", tmp_path / "h.pt")
+    assert_one_line_error(code, err, str(tmp_path / "h.pt"), "no such file")
+    seen = []
+    monkeypatch.setattr(P, "load_predictor", lambda weights, refine=True, high_view=None: seen.append(high_view) or predictor)
+    (tmp_path / "h.pt").write_bytes(b"x")
+    for value in ("none", str(tmp_path / "h.pt")):
+        code, _, err = run(capsys, "keypoints", folder, "-o", tmp_path / "a.bvh", "--fps", "30", "--high-view", value, "-q")
+        assert code == 0, err
+    assert seen == ["none", str(tmp_path / "h.pt")]
 
 
 def test_person_counts_from_one_for_keypoints(tmp_path, capsys, predictor):

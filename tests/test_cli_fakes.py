@@ -150,7 +150,7 @@ def install_fake_video_stack(monkeypatch, predictor: FakePredictor, on_frame: Ca
 def install_fake_predictor(monkeypatch, predictor: FakePredictor) -> None:
     import motionet_cli.pipeline as P
 
-    monkeypatch.setattr(P, "load_predictor", lambda weights, refine=True: predictor)
+    monkeypatch.setattr(P, "load_predictor", lambda weights, refine=True, high_view=None: predictor)
 
 
 def write_openpose_folder(folder: Path, frames: int, second_person: bool = False) -> Path:

@@ -332,6 +332,20 @@ def test_mixed_cameras_split_the_samples_between_the_two_ranges(tmp_path, librar
     assert pitch.max() < 71.0 and pitch.min() > -31.0
 
 
+def test_high_cameras_only_look_down(tmp_path, library):
+    """--cameras high: the high-view network's samples are seen from 20-60 degrees above (plus
+    up to atan(0.18) = 10.2 degrees from the off-centre turn), never from the default cameras'
+    low range, and about uniformly over it."""
+    from model import camera as C
+
+    trainer = Trainer(TrainConfig(data=(), out=str(tmp_path), cameras="high", **SMALL), library=library)
+    assert trainer.sampler.config.camera == C.HIGH_CAMERAS and trainer.sampler.config.second_camera is None
+    pitch, roll = C.pitch_roll_deg(trainer.sampler.sample(256).up.numpy())
+    assert pitch.min() > 20.0 - 10.3 and pitch.max() < 60.0 + 10.3
+    assert 0.35 < float(np.mean(pitch > 40.0)) < 0.65, pitch  # half of 20..60 lies above 40
+    assert np.abs(roll).max() > 8.0  # the widened roll, not the default's ~4 degrees
+
+
 def test_generator_scores_pass_the_same_gradient_to_rotations_and_none_to_d(tmp_path, library):
     trainer = Trainer(TrainConfig(data=(), out=str(tmp_path), **SMALL), library=library)
     quats = Q.qnormalize(torch.randn(3, 20, 12, 4)).requires_grad_()

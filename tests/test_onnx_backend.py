@@ -113,6 +113,28 @@ def test_predictor_gives_the_same_motion_on_both_backends(net, monkeypatch, tmp_
     np.testing.assert_allclose(m_o.root_positions, m_t.root_positions, atol=1e-3)  # metres, depth ~25 units
 
 
+def test_each_network_gets_its_own_onnx_graphs(net, monkeypatch, tmp_path):
+    """With a high-view network beside the main one, the onnx backend runs whichever the
+    gravity estimate chose, each from its own export, and matches torch for both."""
+    from model.gravity import GravityEstimate
+    from model.view_experts import HighViewNetwork
+
+    monkeypatch.setenv("MOTIONET_CACHE", str(tmp_path))
+    other = _random_net(seed=5, dilations=net.config.dilations)
+    kp = _keypoints(60)
+    uv = C.pixels_to_normalised(kp.xy, kp.image_size, 800.0)
+    onnx_p = I.Predictor(net, backend="onnx", refine=None, high_view=HighViewNetwork(other))
+    for pitch, plain in ((45.0, other), (0.0, net)):
+        p = np.radians(pitch)
+        up = GravityEstimate.from_up(np.array([0.0, np.cos(p), np.sin(p)]))
+        expected = I.Predictor(plain, backend="torch", refine=None).predict_normalised(uv, kp.confidence)
+        got = onnx_p.predict_normalised(uv, kp.confidence, gravity=up)
+        assert onnx_p.last_backend == "onnx"
+        for a, b in zip(expected, got, strict=True):
+            np.testing.assert_allclose(b, a, rtol=0, atol=1e-4)
+    assert len(onnx_p._onnx) == 2  # one export per network
+
+
 def test_backend_switch(net, monkeypatch, tmp_path):
     monkeypatch.setenv("MOTIONET_CACHE", str(tmp_path))
     kp = _keypoints(20)

@@ -238,6 +238,20 @@ def test_write_outputs_moves_sidecars_and_overwrites(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.bvh", "a.json", "a.npz"]
 
 
+def test_the_npz_json_names_the_network_beside_the_world_frame(tmp_path):
+    """A clip the high-view network lifted says so in the NPZ's JSON, next to the gravity
+    estimate that chose it; the default network adds nothing."""
+    import json
+
+    from model.postprocess.world import WorldAlignment
+
+    align = WorldAlignment.identity()
+    O.write_outputs(_motion(), [tmp_path / "high.npz"], "cm", world_alignment=align, network="high-view")
+    O.write_outputs(_motion(), [tmp_path / "plain.npz"], "cm", world_alignment=align)
+    assert json.loads((tmp_path / "high.json").read_text())["world"]["network"] == "high-view"
+    assert "network" not in json.loads((tmp_path / "plain.json").read_text())["world"]
+
+
 def test_write_outputs_is_all_or_nothing(tmp_path, monkeypatch):
     import motionet_cli.export as export
 
@@ -373,6 +387,9 @@ def test_summary_says_where_world_up_came_from():
     rows = dict(summary_rows(_result(report=replace(report, world_alignment=align))))
     assert "no gravity estimate" in rows["space"] and "camera (estimated)" not in rows
     assert "feet on the floor" not in rows  # no planted report: nothing said
+    assert "network" not in rows  # the default network goes unsaid
+    rows = dict(summary_rows(_result(report=replace(report, network="high-view"))))
+    assert rows["network"] == "the high-view network (camera estimated to look down more than 30°)"
 
 
 def test_summary_says_how_far_the_feet_moved_the_depth():

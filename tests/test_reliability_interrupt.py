@@ -176,7 +176,7 @@ class SlowDetector:
             time.sleep(0.2)
         return fake_keypoints(n, fps=info.fps, size=(info.width, info.height))
 P.make_detector = lambda options: SlowDetector()
-P.load_predictor = lambda weights, refine=True: FakePredictor()
+P.load_predictor = lambda weights, refine=True, high_view=None: FakePredictor()
 sys.exit(A.main(sys.argv[1:]))
 """
 

@@ -157,6 +157,10 @@ WeightsOpt = Annotated[
     Path | None,
     typer.Option("--weights", metavar="FILE", help="Network weights (default: the weights shipped with motionet).", show_default=False, rich_help_panel=RUN_PANEL),
 ]
+HighViewOpt = Annotated[
+    str | None,
+    typer.Option("--high-view", metavar="FILE|none", help="The network for clips whose estimated camera looks down more than 30° (default: the one shipped beside the default weights, none with --weights; none: always the main network).", show_default=False, rich_help_panel=RUN_PANEL),
+]
 ThreadsOpt = Annotated[
     int | None,
     typer.Option("--threads", metavar="N", help="CPU threads for torch and OpenCV (default: the libraries' choice).", show_default=False, rich_help_panel=RUN_PANEL),
@@ -233,6 +237,12 @@ def check_input_file(path: Path | None, option: str) -> None:
         raise CliError(f"{option}: not a file", path)
 
 
+def check_high_view(value: str | None) -> None:
+    """--high-view: "none" or an existing file."""
+    if value is not None and value.lower() != "none":
+        check_input_file(Path(value), "--high-view")
+
+
 def check_joint_map(path: Path | None) -> None:
     """Read a --joint-map early so a bad one is one line before any work starts."""
     if path is not None:
@@ -269,10 +279,11 @@ def run_jobs(
     weights: Path | None,
     quiet: bool,
     refine: bool = True,
+    high_view: str | None = None,
 ) -> list[PipelineResult]:
     """Load the network once, run `run_one(job, predictor, reporter)` per job, print a summary
     after each. The model-load time is charged to the first job's timings. refine: fit the
-    network's motion to the 2D keypoints (`model.refine`)."""
+    network's motion to the 2D keypoints (`model.refine`); high_view: --high-view."""
     import dataclasses
     import time
 
@@ -283,7 +294,7 @@ def run_jobs(
     reporter = make_reporter(quiet)
     t0 = time.perf_counter()
     reporter.note("loading the network ...")
-    predictor = load_predictor(weights, refine=refine)
+    predictor = load_predictor(weights, refine=refine, high_view=high_view)
     load_s = time.perf_counter() - t0
     results = []
     for i, job in enumerate(jobs):

@@ -11,7 +11,7 @@ import typer
 from model.library import SHARED_MOCAP
 
 from ..errors import CliError
-from . import (DebugOpt, JointMapOpt, QuietOpt, RefineOpt, StrictOpt, ThreadsOpt, WeightsOpt, check_input_file,
+from . import (DebugOpt, HighViewOpt, JointMapOpt, QuietOpt, RefineOpt, StrictOpt, ThreadsOpt, WeightsOpt, check_high_view, check_input_file,
                check_joint_map, check_threads, effective_flags)
 
 EPILOG = """\
@@ -105,6 +105,7 @@ def register(app: typer.Typer) -> None:
     def evaluate(
         data: Annotated[list[Path] | None, typer.Argument(metavar="DIR...", help="Held-out mocap folders or files (default: ../shared/data/mocap/val when present).", show_default=False)] = None,
         weights: WeightsOpt = None,
+        high_view: HighViewOpt = None,
         refine: RefineOpt = True,
         as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a table.")] = False,
         seed: Annotated[int, typer.Option(help="Seed of the fixed cameras and noise.")] = 2020,
@@ -138,7 +139,8 @@ def register(app: typer.Typer) -> None:
             if not default.is_dir():
                 raise CliError("no evaluation data: pass DIR (a folder of .bvh and/or .amc files)")
             dirs = [default]
-        predictor = load_predictor(weights, refine=refine)
+        check_high_view(high_view)
+        predictor = load_predictor(weights, refine=refine, high_view_weights=high_view)
         from model.mocap.rig_mapper import read_joint_map
 
         library = build_library(dirs, fps=fps, cache_dir=cache, strict=strict,
@@ -158,6 +160,10 @@ def register(app: typer.Typer) -> None:
             return
         fit = "with the 2D fit" if report.refined else "network only (--no-refine)"
         title = f"{report.clips} clips, {report.frames} frames at 30 fps, {fit} — {report.weights}"
+        if report.high_view_weights:
+            n = report.high_view_clips
+            title += (f" + high-view {report.high_view_weights} "
+                      f"({n.get('clean', 0)} / {n.get('noisy', 0)} clips clean / noisy)")
         Console().print(_table(title, ROWS, report.clean, report.noisy))
         Console().print(_subset_table(report))
         if report.world_clean is not None:

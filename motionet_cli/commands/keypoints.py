@@ -16,17 +16,18 @@ from model.motion_edit import ExportEdits
 from ..errors import CliError
 from ..progress import Reporter
 from . import (
-    PERSON_HELP,
     CameraSpaceOpt,
-    EDIT_PANEL,
-    OUTPUT_FPS_HELP,
     DebugOpt,
+    EDIT_PANEL,
     EndOpt,
     FocalOpt,
     FootIKOpt,
     HeightOpt,
+    HighViewOpt,
     InPlaceOpt,
+    OUTPUT_FPS_HELP,
     OutputOpt,
+    PERSON_HELP,
     QuietOpt,
     RefineOpt,
     StartOpt,
@@ -35,6 +36,7 @@ from . import (
     Units,
     UnitsOpt,
     WeightsOpt,
+    check_high_view,
     check_input_file,
     check_person,
     check_threads,
@@ -110,6 +112,7 @@ def keypoints(
     ] = None,
     tpose_frame: TposeFrameOpt = False,
     weights: WeightsOpt = None,
+    high_view: HighViewOpt = None,
     threads: ThreadsOpt = None,
     quiet: QuietOpt = False,
     debug: DebugOpt = False,
@@ -132,6 +135,7 @@ def keypoints(
     check_person(person)
     check_threads(threads)
     check_input_file(weights, "--weights")
+    check_high_view(high_view)
     PL.check_keypoints_dir(folder)
     jobs = PL.plan_jobs([folder], output, stem_of=lambda p: Path(p).resolve().name, preview=preview, plots_dir=plots)
     P.set_threads(threads)
@@ -145,7 +149,7 @@ def keypoints(
     def run_one(job: PL.Job, predictor: P.Predictor, reporter: Reporter) -> P.PipelineResult:
         return P.run_keypoints(job, kp, read_s, predictor, kopts, options, reporter)
 
-    run_jobs(jobs, run_one, weights, quiet, refine)
+    run_jobs(jobs, run_one, weights, quiet, refine, high_view)
 
 
 def register(app: typer.Typer) -> None:

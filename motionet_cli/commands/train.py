@@ -162,7 +162,7 @@ def register(app: typer.Typer) -> None:
         dilations: Annotated[str | None, typer.Option(metavar="LIST", help="Per-stage dilations, e.g. 1,1,3 (overrides --dilation and sets --stages).", show_default=False)] = None,
         dropout: Annotated[float, typer.Option(help="Dropout after every conv block.")] = 0.1,
         ema: Annotated[float, typer.Option(metavar="DECAY", help="Keep a moving average of the weights with this decay per step, e.g. 0.999, and save, validate and export it (0: off).")] = 0.0,
-        cameras: Annotated[str, typer.Option(metavar="default|wide|mixed", help="Random training cameras: default (elevation -10..30°, on the optical axis), wide (pitch -20..60°, roll ±15°, the performer anywhere in the frame: high and tilted cameras), or mixed (each window one of the two, half and half).")] = "default",
+        cameras: Annotated[str, typer.Option(metavar="default|wide|mixed|high", help="Random training cameras: default (elevation -10..30°, on the optical axis), wide (pitch -20..60°, roll ±15°, the performer anywhere in the frame: high and tilted cameras), mixed (each window one of the two, half and half), or high (wide's pitch 20..60° only: a high-view network).")] = "default",
         upper_body_swap: Annotated[float, typer.Option(metavar="P", help="Share of training windows whose spine, head and arms come from another window of the same length (new pose combinations; legs, root and contacts stay). 0: off.")] = 0.0,
         precision: Annotated[str, typer.Option(metavar="fp32|bf16", help="Arithmetic of the training forward passes: bf16 autocasts the convolutions (weights, optimiser and losses stay fp32); faster on CPUs with AMX or AVX512-BF16 (1.2x over an hour measured); may be slower without.")] = "fp32",
         init_from: Annotated[Path | None, typer.Option("--init-from", metavar="FILE", help="Start from this checkpoint or weights file (fine-tune; with more --stages, grow it) instead of from scratch.", show_default=False)] = None,
@@ -208,8 +208,8 @@ def register(app: typer.Typer) -> None:
                 raise CliError(f"{name} must be more than 0, got {value:g}")
         if precision not in ("fp32", "bf16"):
             raise CliError(f"--precision must be fp32 or bf16, got {precision!r}")
-        if cameras not in ("default", "wide", "mixed"):
-            raise CliError(f"--cameras must be default, wide or mixed, got {cameras!r}")
+        if cameras not in ("default", "wide", "mixed", "high"):
+            raise CliError(f"--cameras must be default, wide, mixed or high, got {cameras!r}")
         if not 0.0 <= upper_body_swap <= 1.0:
             raise CliError(f"--upper-body-swap must be in [0, 1], got {upper_body_swap:g}")
         stage_dilations = _parse_dilations(dilations) if dilations is not None else None

@@ -13,17 +13,18 @@ from model.motion_edit import ExportEdits
 from ..errors import CliError
 from ..progress import Reporter
 from . import (
-    PERSON_HELP,
     CameraSpaceOpt,
-    EDIT_PANEL,
-    OUTPUT_FPS_HELP,
     DebugOpt,
+    EDIT_PANEL,
     EndOpt,
     FocalOpt,
     FootIKOpt,
     HeightOpt,
+    HighViewOpt,
     InPlaceOpt,
+    OUTPUT_FPS_HELP,
     OutputOpt,
+    PERSON_HELP,
     QuietOpt,
     RefineOpt,
     StartOpt,
@@ -32,6 +33,7 @@ from . import (
     Units,
     UnitsOpt,
     WeightsOpt,
+    check_high_view,
     check_input_file,
     check_person,
     check_threads,
@@ -165,6 +167,7 @@ def video(
     ] = None,
     tpose_frame: TposeFrameOpt = False,
     weights: WeightsOpt = None,
+    high_view: HighViewOpt = None,
     threads: ThreadsOpt = None,
     quiet: QuietOpt = False,
     debug: DebugOpt = False,
@@ -199,6 +202,7 @@ def video(
         raise CliError("--choose-every sets the choose pass of --choose-first or --person all; pass one of them")
     check_input_file(detector_model, "--detector-model")
     check_input_file(weights, "--weights")
+    check_high_view(high_view)
     infos = [PL.check_video(p) for p in inputs]
     for info in infos:  # the container's length, before minutes of detection (again on the frames read)
         P.check_clip_edits(edits, int(getattr(info, "frame_count", 0) or 0), float(info.fps), info.path)
@@ -216,7 +220,7 @@ def video(
             return P.run_video_people(job, info, made, predictor, options, reporter, det.detect_fps)
         return P.run_video(job, info, made, rank, predictor, options, reporter, det.detect_fps, choose_first)
 
-    run_jobs(jobs, run_one, weights, quiet, refine)
+    run_jobs(jobs, run_one, weights, quiet, refine, high_view)
 
 
 def parse_person(text: str | None) -> int | None:
