@@ -201,6 +201,7 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
         "gravity_mpjpe": g_err, "lean": lean, "lean_from_vertical": from_vertical, "pmpjpe": p_err,
         "up": up_err, "pitch": pitch_err, "roll": roll_err, "said": said, "truth": truth,
         "floor": floor_err, "method": align.ground_method, "camera_pitch": float(tp),
+        "network": getattr(predictor, "last_network", ""),
     }
 
 
@@ -244,7 +245,8 @@ def clip_summary(name: str, part: dict) -> dict:
     """One clip's headline numbers from `clip_world_metrics`'s output: frames, mean torso lean
     (both definitions) and gravity-aligned MPJPE, world up / pitch / roll error (deg), the true
     camera pitch (deg, + looks down), floor error (mm; NaN when the mocap foot is never down),
-    contact F1 per foot (NaN when neither side has a contact)."""
+    contact F1 per foot (NaN when neither side has a contact), and which network lifted it
+    (`model.view_experts`; "" for a predictor that does not say)."""
     mean = lambda x: float(np.mean(x)) if np.size(x) else float("nan")  # noqa: E731
     return {"clip": name, "frames": int(len(part["lean"])), "lean_deg": mean(part["lean"]),
             "lean_from_vertical_deg": mean(part["lean_from_vertical"]),
@@ -253,7 +255,8 @@ def clip_summary(name: str, part: dict) -> dict:
             "pitch_error_deg": float(part["pitch"]), "roll_error_deg": float(part["roll"]),
             "floor_error_mm": mean(part["floor"]), "up_from": part["method"],
             "contact_f1_right": f1(part["said"][:, 0], part["truth"][:, 0]),
-            "contact_f1_left": f1(part["said"][:, 1], part["truth"][:, 1])}
+            "contact_f1_left": f1(part["said"][:, 1], part["truth"][:, 1]),
+            "network": part.get("network", "")}
 
 
 def evaluate_world(library: MotionLibrary, predictor, clean: bool = True, seed: int = 2020,

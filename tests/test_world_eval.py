@@ -141,6 +141,9 @@ def test_per_clip_summaries_agree_with_the_pooled_metrics(wide_batch):
     assert one["up_error_deg"] == pytest.approx(m.up_error_deg) and 7.0 < one["up_error_deg"] <= 8.0
     assert one["floor_error_mm"] == pytest.approx(m.floor_error_mm)
     assert one["contact_f1_right"] == 0.0 and one["frames"] == 90 and one["up_from"] == "gravity"
+    assert one["network"] == ""  # a predictor that does not name its network
+    pred.last_network = "high-view"
+    assert clip_summary("walk0", clip_world_metrics(wide_batch, pred, foot_ik=False))["network"] == "high-view"
 
 
 def test_evaluate_world_hands_one_summary_per_clip_in_order(monkeypatch):
