@@ -134,3 +134,16 @@ def test_evaluate_counts_the_clips_the_high_view_network_ran(monkeypatch):
     low = evaluate(lib, pred, seed=1)
     assert low.high_view_clips == {"clean": 0, "noisy": 0}
     assert low.clean.mpjpe_mm != high.clean.mpjpe_mm  # the other network really ran
+
+
+def test_the_shipped_high_view_network_loads_beside_the_shipped_weights():
+    """The repository ships both files; the default predictor pairs them, and the two are
+    different networks of one architecture."""
+    assert V.DEFAULT_HIGH_VIEW_WEIGHTS.is_file()
+    pred = I.load_predictor()
+    assert pred.high_view is not None and pred.high_view.source == str(V.DEFAULT_HIGH_VIEW_WEIGHTS)
+    assert pred.high_view.net.config == pred.net.config
+    main, high = pred.net.state_dict(), pred.high_view.net.state_dict()
+    assert main.keys() == high.keys()
+    assert any(not torch.equal(main[k], high[k]) for k in main)
+    assert "high-view" in CK.load_dict(V.DEFAULT_HIGH_VIEW_WEIGHTS)["metadata"]["role"]

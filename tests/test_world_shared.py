@@ -130,3 +130,32 @@ def test_a_squat_from_above_keeps_its_feet_on_the_floor(shared_dir, predictor, p
     assert with_slide.floor_error_mm < 30.0
     assert with_slide.floor_error_mm < 0.5 * without.floor_error_mm
     assert with_slide.pmpjpe_mm < without.pmpjpe_mm + 1.0
+
+
+HIGH_VIEW_CLIPS = ("data/mocap/train/cmu_asfamc/02/02_01.amc",
+                   "data/mocap/train/hdm05_amc/bk/HDM_bk_grabHighR_005_120.amc",
+                   "data/mocap/train/hdm05_amc/bk/HDM_bk_depositFloorR_007_120.amc")
+
+
+def test_a_high_camera_is_lifted_by_the_high_view_network_and_leans_less(shared_dir, predictor):
+    """Three training clips (chosen by name before the first run), each from a camera looking
+    down 45 and 55 degrees: the gravity estimate sends (nearly) every one to the shipped
+    high-view network, and the torso's angle from vertical is nearer the truth, on average,
+    than with the default network alone (`model.view_experts`)."""
+    from model.inference import Predictor
+    from model.view_experts import HIGH_VIEW_NETWORK
+
+    if predictor.high_view is None:
+        pytest.fail("the shipped high-view weights are missing")
+    alone = Predictor(predictor.net, refine=predictor.refine, gravity=predictor.gravity,
+                      contact_net=predictor.contact_net)
+    chosen, pair, single = 0, [], []
+    for name in HIGH_VIEW_CLIPS:
+        clip = build_library([shared_dir / name]).clips[0]
+        for pitch in (45.0, 55.0):
+            batch = _batch(clip, pitch=pitch, roll=0.0, seed=3)
+            pair.append(clip_world_metrics(batch, predictor)["lean_from_vertical"].mean())
+            chosen += predictor.last_network == HIGH_VIEW_NETWORK
+            single.append(clip_world_metrics(batch, alone)["lean_from_vertical"].mean())
+    assert chosen >= 5, chosen
+    assert np.mean(pair) < np.mean(single), (pair, single)
