@@ -152,7 +152,8 @@ class Predictor:
         # into the real camera. keep 8 = twice the training roll's spread. Off by default: on
         # training subjects it lowered the torso lean in three runs of four and missed the
         # fourth by 0.001 degrees (bench/RESULTS.md section 17b; taking all the roll out: 0.5
-        # degrees lower on CMU 02 + HDM05 bk, 0.03 higher on CMU 01 + HDM05 dg).
+        # degrees lower on CMU 02 + HDM05 bk, 0.03 higher on CMU 01 + HDM05 dg). With the
+        # high-view network beside it, it again missed one run of four, by 0.006 (section 18).
         self.level_roll = False
         self.level_roll_keep_deg = LEVEL_ROLL_KEEP_DEG
         self.last_gravity: GravityEstimate | None = None  # the latest clip's, camera frame
