@@ -10,7 +10,7 @@ so a visible point has depth d = -z > 0. Normalised image coordinates are (u, v)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -43,7 +43,7 @@ WIDE_CAMERAS = CameraRanges(elevation=(-20.0, 60.0), roll_uniform=15.0, off_cent
 # The high half of those: a camera looking down 20-60 degrees, for a network that only sees
 # clips whose estimated pitch lies above the default training cameras' top (30 degrees,
 # `model.view_experts`); the 10 degrees below that cover the gravity estimate's error.
-HIGH_CAMERAS = CameraRanges(elevation=(20.0, 60.0), roll_uniform=15.0, off_centre=(0.35, 0.18))
+HIGH_CAMERAS = replace(WIDE_CAMERAS, elevation=(20.0, 60.0))
 
 
 def _axis_angle_quat(axis: tuple[float, float, float], angle: torch.Tensor) -> torch.Tensor:

@@ -22,10 +22,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from . import checkpoint as CK
 from .errors import InputError
-from .network import MotioNet, fold_batch_norm
+
+if TYPE_CHECKING:  # torch is imported by the loader only: the summary reads this module's names
+    from .network import MotioNet
 
 DEFAULT_HIGH_VIEW_WEIGHTS = Path(__file__).resolve().parents[1] / "weights" / "motionet_high_view.pt"
 # The top of the default training cameras' pitch (`camera.CameraRanges().elevation[1]`).
@@ -57,6 +59,9 @@ def load_high_view(path: Path, default_net: MotioNet) -> HighViewNetwork:
     outputs the one skeleton of `model.skeleton`; the two must also read the same input
     features (`NetworkConfig.features`) to stand in for each other, so one that does not is
     refused."""
+    from . import checkpoint as CK
+    from .network import fold_batch_norm
+
     obj = CK.load_dict(path)
     net = fold_batch_norm(CK.network_from_dict(obj, path).eval())
     if net.config.features != default_net.config.features:

@@ -14,6 +14,7 @@ from typing import Annotated, Any, TypeVar
 import typer
 
 from model.motion_edit import ExportEdits, check_edits
+from model.view_experts import HIGH_VIEW_MIN_PITCH_DEG
 
 from ..errors import CliError, report_exception
 from ..pipeline import Job, PipelineOptions, PipelineResult, Predictor
@@ -159,7 +160,7 @@ WeightsOpt = Annotated[
 ]
 HighViewOpt = Annotated[
     str | None,
-    typer.Option("--high-view", metavar="FILE|none", help="The network for clips whose estimated camera looks down more than 30° (default: the one shipped beside the default weights, none with --weights; none: always the main network).", show_default=False, rich_help_panel=RUN_PANEL),
+    typer.Option("--high-view", metavar="FILE|none", help=f"The network for clips whose estimated camera looks down more than {HIGH_VIEW_MIN_PITCH_DEG:.0f}° (default: the one shipped beside the default weights, none with --weights; none: always the main network).", show_default=False, rich_help_panel=RUN_PANEL),
 ]
 ThreadsOpt = Annotated[
     int | None,
