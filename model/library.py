@@ -31,7 +31,7 @@ MOCAP_SUFFIXES = (".bvh", ".amc")
 # Sources whose joint positions come from a retargeted rig with wrong proportions
 # (shared/README.md): their rotations are used, their bone lengths are not.
 RETARGETED_SOURCES = ("cmu_bvh_iclone_retargeted", "cmu_bvh_daz_gpmat")
-CACHE_VERSION = "2"  # 2: the structural rig mapper
+CACHE_VERSION = "3"  # 2: the structural rig mapper; 3: contacts from the toes too
 
 
 @dataclass(frozen=True)
@@ -123,9 +123,9 @@ def load_clip(path: Path, fps: float | None, subject: str, source: str,
     from .mocap.features import extract_features
 
     raw = read_mocap(path, fps=fps)
-    positions = map_rig(raw, joint_map).positions
+    mapped = map_rig(raw, joint_map)
     try:
-        feats = extract_features(positions, raw.fps, target_fps=MODEL_FPS)
+        feats = extract_features(mapped.positions, raw.fps, target_fps=MODEL_FPS, toes=mapped.toes)
     except ValueError as exc:  # e.g. a degenerate rig whose mapped joints coincide
         raise InputError(f"cannot reduce to training features: {exc}", path) from None
     return LibraryClip(

@@ -371,6 +371,57 @@ def test_contact_thresholds_scale_with_fps():
         assert F.foot_contacts(pos, fps).all()
 
 
+def _standing_with_toes(fps: float, seconds: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+    """A still T-pose `(T, 17, 3)` and its toes `(T, 2, 3)`, 5 cm below and 15 cm in front of
+    each ankle (the ball of the foot on the floor when the sole is flat)."""
+    T = int(seconds * fps)
+    pos = np.repeat(S.tpose_positions(BONES)[None], T, axis=0)
+    toes = pos[:, list(S.FEET)] + np.array([0.0, -0.05, 0.15])
+    return pos, toes
+
+
+@pytest.mark.parametrize("fps", [120.0, 30.0])
+def test_a_foot_on_its_ball_is_in_contact_only_with_the_toes(fps):
+    """The support foot of a kick stands on its ball: heel (and ankle) 40 mm up, toe on the
+    floor and still. The ankle rule alone misses it; with the toes it is a contact. A raised
+    foot, a toe 25 mm up or a toe sliding at 0.15 m/s is not."""
+    pos, toes = _standing_with_toes(fps)
+    T = len(pos)
+    right, left = S.FEET
+    half = T // 2
+    pos[half:, right, 1] += 0.040  # right heel raised for the second half, toe stays down
+    assert not F.foot_contacts(pos, fps)[half:, 0].any()
+    with_toes = F.foot_contacts(pos, fps, toes)
+    assert with_toes.all()
+    # the left foot lifted whole: ankle and toe 25 mm up is no contact either way
+    pos[half:, left, 1] += 0.025
+    toes[half:, 1, 1] += 0.025
+    c = F.foot_contacts(pos, fps, toes)
+    reach = F.contact_window_frames(fps) // 2 + 1  # the step itself is fast for a few frames
+    assert c[:, 0].all() and c[: half - reach, 1].all() and not c[half:, 1].any()
+    # the right toe sliding at 0.15 m/s while the heel is up: not planted
+    t = np.arange(T) / fps
+    toes[:, 0, 2] += 0.15 * np.clip(t - t[half], 0.0, None)
+    pos[:, right, 2] += 0.15 * np.clip(t - t[half], 0.0, None)
+    c = F.foot_contacts(pos, fps, toes)
+    assert c[: half - reach, 0].all() and not c[half + reach:, 0].any()
+
+
+def test_toes_must_match_the_positions():
+    pos, toes = _standing_with_toes(30.0)
+    with pytest.raises(ValueError, match="toes shape"):
+        F.foot_contacts(pos, 30.0, toes[:-1])
+
+
+def test_extract_features_reads_contacts_from_the_toes():
+    pos, toes = _standing_with_toes(120.0)
+    pos[:, S.FEET[0], 1] += 0.040
+    without = F.extract_features(pos, 120.0, target_fps=30.0)
+    with_toes = F.extract_features(pos, 120.0, target_fps=30.0, toes=toes)
+    assert not without.contacts[:, 0].any() and with_toes.contacts.all()
+    np.testing.assert_array_equal(without.rotations, with_toes.rotations)
+
+
 def test_ground_is_mean_of_lowest_fifth_of_ankle_heights():
     pos = np.repeat(S.tpose_positions(BONES)[None], 10, axis=0)
     heights = np.arange(20, dtype=float)  # 10 frames x 2 ankles

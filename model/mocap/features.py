@@ -318,8 +318,19 @@ def ground_height(positions: np.ndarray) -> float:
     return lowest_level(positions[:, list(S.FEET), 1])
 
 
-def foot_contacts(positions: np.ndarray, fps: float) -> np.ndarray:
-    """Foot contacts `(T, 2)` bool for (right ankle, left ankle) from positions `(T, 17, 3)` metres.
+def _still_near(points: np.ndarray, level: float, fps: float) -> np.ndarray:
+    """`(T, 2)` bool: points `(T, 2, 3)` metres within `CONTACT_HEIGHT_M` above `level` and
+    slower than `CONTACT_SPEED_MPS`, averaged over `CONTACT_WINDOW_S` (the paper's rule)."""
+    near = points[..., 1] - level < CONTACT_HEIGHT_M
+    if points.shape[0] < 2:
+        return near
+    speed = np.linalg.norm(np.gradient(points, 1.0 / fps, axis=0), axis=-1)  # (T, 2) m/s
+    mean_speed = uniform_filter1d(speed, size=contact_window_frames(fps), axis=0, mode="nearest")
+    return near & (mean_speed < CONTACT_SPEED_MPS)
+
+
+def foot_contacts(positions: np.ndarray, fps: float, toes: np.ndarray | None = None) -> np.ndarray:
+    """Foot contacts `(T, 2)` bool for (right, left) foot from positions `(T, 17, 3)` metres.
 
     The paper's rule, expressed in metres and seconds so it holds at any frame rate: an ankle is in
     contact when it is within `CONTACT_HEIGHT_M` (20 mm) above the ankle ground level
@@ -327,6 +338,12 @@ def foot_contacts(positions: np.ndarray, fps: float) -> np.ndarray:
     height, not the floor) and its speed, averaged over a centred window of `CONTACT_WINDOW_S`
     (5 frames at 120 fps), is below `CONTACT_SPEED_MPS` (1 mm/frame at 120 fps = 0.12 m/s).
     Speeds are central differences (one-sided at the ends); the window is clamped at the ends.
+
+    toes: the rig's toe (ball of the foot) positions `(T, 2, 3)` metres, (right, left), when it
+    has them. A foot is then also in contact when its toe passes the same rule against the toes'
+    own ground level (`lowest_level` of both toes' heights): a foot standing on its ball with the
+    heel raised, the support foot of a kick or a push-off, is on the floor although its ankle is
+    30-50 mm up (issue #18's label review; `bench/RESULTS.md` section 19).
     """
     positions = _check_positions(positions)
     fps = _check_fps(fps)
@@ -334,12 +351,13 @@ def foot_contacts(positions: np.ndarray, fps: float) -> np.ndarray:
     if T == 0:
         return np.zeros((0, 2), dtype=bool)
     feet = positions[:, list(S.FEET)]  # (T, 2, 3)
-    near = feet[..., 1] - ground_height(positions) < CONTACT_HEIGHT_M
-    if T < 2:
-        return near
-    speed = np.linalg.norm(np.gradient(feet, 1.0 / fps, axis=0), axis=-1)  # (T, 2) m/s
-    mean_speed = uniform_filter1d(speed, size=contact_window_frames(fps), axis=0, mode="nearest")
-    return near & (mean_speed < CONTACT_SPEED_MPS)
+    contacts = _still_near(feet, ground_height(positions), fps)
+    if toes is not None:
+        toes = np.asarray(toes, dtype=np.float64)
+        if toes.shape != (T, 2, 3):
+            raise ValueError(f"toes shape {toes.shape}, expected {(T, 2, 3)}")
+        contacts |= _still_near(toes, lowest_level(toes[..., 1]), fps)
+    return contacts
 
 
 # ---------------------------------------------------------------------------------------------
@@ -520,13 +538,15 @@ class ClipFeatures:
         )
 
 
-def extract_features(positions: np.ndarray, fps: float, target_fps: float = 30.0) -> ClipFeatures:
+def extract_features(positions: np.ndarray, fps: float, target_fps: float = 30.0,
+                     toes: np.ndarray | None = None) -> ClipFeatures:
     """All training attributes of a clip `positions (T, 17, 3)` metres at `fps`, at `target_fps`.
 
     Bones use every native frame. Contacts are detected at the native rate (the rule's speeds and
     window are defined on dense samples) and then taken at the nearest frame. Positions are
     resampled linearly and the rotations fitted on the resampled frames, so FK matches the
     returned positions exactly where the data allow (integer rate ratios just pick frames).
+    toes: `(T, 2, 3)` metres, the rig's toes when it has them, for the contacts (`foot_contacts`).
     """
     positions = _check_positions(positions)
     fps = _check_fps(fps)
@@ -534,7 +554,7 @@ def extract_features(positions: np.ndarray, fps: float, target_fps: float = 30.0
     if positions.shape[0] == 0:
         raise ValueError("positions have no frames")
     bones = bone_lengths(positions)
-    contacts = resample_contacts(foot_contacts(positions, fps), fps, target_fps)
+    contacts = resample_contacts(foot_contacts(positions, fps, toes), fps, target_fps)
     resampled = resample_positions(positions, fps, target_fps)
     rotations = fit_rotations(resampled, bones)
     return ClipFeatures(
