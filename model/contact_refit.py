@@ -57,13 +57,15 @@ class RefitReport:
     predicted_share_after: float
 
 
-def head_features(net: MotioNet, uv: torch.Tensor, confidence: torch.Tensor) -> torch.Tensor:
+def head_features(net: MotioNet, uv: torch.Tensor, confidence: torch.Tensor,
+                  up: torch.Tensor | None = None) -> torch.Tensor:
     """E_Q's last hidden features `(B, T, C)`: the input of its k=1 head, whose contact rows
-    give the contact logits (`RotationEncoder.forward`)."""
+    give the contact logits (`RotationEncoder.forward`). up: the camera's up `(B, 3)`, for a
+    network that reads it."""
     seen: list[torch.Tensor] = []
     hook = net.rotation.head.register_forward_hook(lambda _m, args, _out: seen.append(args[0]))
     try:
-        net(uv, confidence)
+        net(uv, confidence, up)
     finally:
         hook.remove()
     return seen[0].transpose(1, 2).float()
@@ -77,7 +79,7 @@ def sample_features(net: MotioNet, sampler, batches: int, batch_size: int = 16) 
     with torch.no_grad():
         for _ in range(batches):
             batch = sampler.sample(batch_size)
-            h = head_features(net, batch.uv, batch.confidence)
+            h = head_features(net, batch.uv, batch.confidence, batch.up)
             feats.append(h.reshape(-1, h.shape[-1]))
             labels.append(batch.contacts.reshape(-1, 2).float())
     return torch.cat(feats), torch.cat(labels)

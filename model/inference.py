@@ -33,7 +33,7 @@ from . import skeleton as S
 from .errors import InputError
 from .contact_net import DEFAULT_CONTACT_WEIGHTS, ContactNet, estimate_contacts, load_contacts
 from .gravity import DEFAULT_GRAVITY_WEIGHTS, GravityEstimate, GravityNet, estimate_gravity, load_gravity
-from .preprocess import with_mirror_image
+from .preprocess import mirror_up, with_mirror_image
 from .keypoints import Keypoints2D
 from .kinematics import expand_rotations
 from .library import MODEL_FPS
@@ -201,7 +201,7 @@ class Predictor:
 
     def predict_normalised(self, uv: np.ndarray, confidence: np.ndarray,
                            progress: Callable[[int, int], None] | None = None,
-                           gravity: GravityEstimate | None = None):
+                           gravity: GravityEstimate | None = None, view_up: np.ndarray | None = None):
         """Raw network outputs for one clip at MODEL_FPS: uv `(T, 17, 2)` normalised image
         coordinates, confidence `(T, 17)` -> bones `(10,)` units, quats `(T, 12, 4)`,
         depth `(T,)` units, contact probabilities `(T, 2)`. The network is chosen by
@@ -212,17 +212,30 @@ class Predictor:
         both, and the average cancels part of its left/right-asymmetric error (test-time flip
         augmentation, as in VideoPose3D). Both run as one batch of two clips.
 
+        A network that reads the camera's up (feature version 3) is handed `view_up (3,)`, world
+        up in the frame of the camera that `uv` belongs to, or else the gravity estimate's up
+        (the real camera's).
+
         With `refine` the result is then fitted to `uv` (`model.refine.refine_to_keypoints`);
         progress counts the network's windows and then the fit's iterations."""
+        if gravity is None and view_up is None and self.gravity is not None and self.net.reads_gravity:
+            gravity = estimate_gravity(self.gravity, uv, confidence)
         net = self.network_for(uv, confidence, gravity)
+        up = None
+        if net.reads_gravity:
+            if view_up is None and gravity is None:
+                raise InputError("this network reads the camera's up, and no gravity network is installed")
+            up = np.asarray(gravity.up if view_up is None else view_up, dtype=np.float64)
         fit = self.refine is not None and self.refine.iterations > 0
         steps = len(_window_starts(uv.shape[0]))
         total = steps + (self.refine.iterations if fit else 0)
         net_progress = (lambda done, _n: progress(done, total)) if progress else None
         if not self.flip_average:
-            outputs = tuple(a[0] for a in self._predict_batch(uv[None], confidence[None], net, net_progress))
+            ups = None if up is None else up[None]
+            outputs = tuple(a[0] for a in self._predict_batch(uv[None], confidence[None], net, net_progress, ups))
         else:  # one batch of two clips: the direct one and its mirror image
-            out = self._predict_batch(*with_mirror_image(uv, confidence), net, net_progress)
+            ups = None if up is None else np.stack([up, mirror_up(up)])
+            out = self._predict_batch(*with_mirror_image(uv, confidence), net, net_progress, ups)
             outputs = average_with_mirrored(tuple(a[0] for a in out), tuple(a[1] for a in out))
         self.last_refinement = None
         if not fit:
@@ -236,16 +249,17 @@ class Predictor:
 
     @torch.no_grad()
     def _predict_batch(self, uv: np.ndarray, confidence: np.ndarray, net: MotioNet,
-                       progress: Callable[[int, int], None] | None = None):
+                       progress: Callable[[int, int], None] | None = None, up: np.ndarray | None = None):
         """`predict_normalised` by `net` for B clips of equal length at once: `(B, T, 17, 2)`,
-        `(B, T, 17)` -> bones `(B, 10)`, quats `(B, T, 12, 4)`, depth `(B, T)`, contacts `(B, T, 2)`.
+        `(B, T, 17)` (and, for a network that reads it, the camera's up `(B, 3)`) -> bones
+        `(B, 10)`, quats `(B, T, 12, 4)`, depth `(B, T)`, contacts `(B, T, 2)`.
         Windows of WINDOW frames plus a receptive-field margin keep memory flat; the result
         equals one pass."""
         B, T = uv.shape[:2]
         margin = receptive_field(net.config) + 8
         uv_t = torch.tensor(uv, dtype=torch.float32)
         conf_t = torch.tensor(confidence, dtype=torch.float32)
-        x = net.encode(uv_t, conf_t)
+        x = net.encode(uv_t, conf_t, None if up is None else torch.tensor(up, dtype=torch.float32))
         onnx = self._onnx_for(T, net)
         if onnx is None:
             body, rotation = net.skeleton.body, net.rotation
@@ -330,7 +344,9 @@ class Predictor:
             level = C.roll_levelling_turn(turn.T @ self.last_gravity.up, self.level_roll_keep_deg)
             uv_m = np.where((conf_m > 0)[..., None], C.rotate_normalised(uv_m, level.T), 0.0)
             turn = turn @ level
-        bones_u, quats, depth, contacts = self.predict_normalised(uv_m, conf_m, progress, gravity=self.last_gravity)
+        view_up = None if self.last_gravity is None else turn.T @ self.last_gravity.up  # in the frame uv_m is seen from
+        bones_u, quats, depth, contacts = self.predict_normalised(uv_m, conf_m, progress, gravity=self.last_gravity,
+                                                                  view_up=view_up)
         if view_contacts is not None:
             contacts = view_contacts
         contacts = shift_contact_threshold(contacts, self.contact_threshold)
@@ -374,6 +390,9 @@ def load_predictor(weights: Path | None = None, backend: str | None = None, refi
     net = fold_batch_norm(CK.network_from_dict(obj, path).eval())
     g_path = DEFAULT_GRAVITY_WEIGHTS if gravity_weights is None else Path(gravity_weights)
     gravity = load_gravity(g_path) if (gravity_weights is not None or g_path.exists()) else None
+    if net.reads_gravity and gravity is None:
+        raise InputError("this network reads the camera's up from the gravity estimate, and no gravity network "
+                         "is installed", path)
     c_path = DEFAULT_CONTACT_WEIGHTS if contact_weights is None else Path(contact_weights)
     contact_net = load_contacts(c_path) if (contact_weights is not None or c_path.exists()) else None
     high_view = None

@@ -15,7 +15,7 @@ from torch import nn
 
 from . import quaternion as Q
 from . import skeleton as S
-from .preprocess import NUM_FEATURES, feature_missing_mask, make_features
+from .preprocess import NUM_FEATURES, feature_missing_mask, make_features, reads_gravity
 
 DEPTH_PRIOR = 25.0  # typical root depth in skeleton units; the depth head predicts log(d / prior)
 
@@ -160,15 +160,45 @@ class MotioNet(nn.Module):
         self.skeleton = SkeletonEncoder(cfg)
         self.rotation = RotationEncoder(cfg)
 
-    def encode(self, uv: torch.Tensor, confidence: torch.Tensor) -> torch.Tensor:
-        v = self.config.features
-        return self.norm(make_features(uv, confidence, v), feature_missing_mask(confidence, v))
+    @property
+    def reads_gravity(self) -> bool:
+        """Whether the network also reads the camera's up (feature version 3): then `encode`
+        and `forward` need `up`."""
+        return reads_gravity(self.config.features)
 
-    def forward(self, uv: torch.Tensor, confidence: torch.Tensor):
-        x = self.encode(uv, confidence)
+    def encode(self, uv: torch.Tensor, confidence: torch.Tensor, up: torch.Tensor | None = None) -> torch.Tensor:
+        v = self.config.features
+        return self.norm(make_features(uv, confidence, v, up), feature_missing_mask(confidence, v))
+
+    def forward(self, uv: torch.Tensor, confidence: torch.Tensor, up: torch.Tensor | None = None):
+        """up `(B, 3)`: world up in each clip's camera frame, for a network that reads it
+        (`reads_gravity`); ignored otherwise."""
+        x = self.encode(uv, confidence, up)
         bones = self.skeleton(x)
         quats, depth, logits = self.rotation(x, bones)
         return bones, quats, depth, logits
+
+
+def with_appended_features(state: dict, old_version: int, new_version: int) -> dict:
+    """A MotioNet state dict of feature version `old_version` made to fit `new_version`, whose
+    features are the old ones with more appended (2 -> 3 appends the camera's up,
+    `preprocess.make_features`): the input weights of the new features are zero and their
+    standardisation is the identity, so the network computes exactly what it did, whatever
+    the new features hold, until training teaches it to use them."""
+    old_n, new_n = NUM_FEATURES[old_version], NUM_FEATURES[new_version]
+    if new_n < old_n or (old_version, new_version) not in ((2, 3), (old_version, old_version)):
+        raise ValueError(f"cannot grow features {old_version} -> {new_version}")
+    out = dict(state)
+    extra = new_n - old_n
+    if extra == 0:
+        return out
+    out["norm.mean"] = torch.cat([state["norm.mean"], torch.zeros(extra, 1, dtype=state["norm.mean"].dtype)])
+    out["norm.std"] = torch.cat([state["norm.std"], torch.ones(extra, 1, dtype=state["norm.std"].dtype)])
+    for key in ("skeleton.body.0.0.weight", "rotation.expand.0.weight"):  # (C, inputs, k); E_Q's inputs end with the bones
+        w = state[key]
+        pad = torch.zeros(w.shape[0], extra, w.shape[2], dtype=w.dtype)
+        out[key] = torch.cat([w[:, :old_n], pad, w[:, old_n:]], dim=1)
+    return out
 
 
 class RotationDiscriminator(nn.Module):

@@ -10,6 +10,10 @@ Features per frame, version 2 (the default; NUM_FEATURES[2] = 52):
 - 1 log of that 2D scale, which is what tells the network how far away the performer is,
 - 17 confidences.
 Version 1 (51 features, no scale normalisation) is kept so older checkpoints still load.
+Version 3 (55) adds, to every frame, the clip's world up in the camera frame `(3,)` (the
+gravity estimate's, `model.gravity`, at inference): a body seen from high above looks, in 2D,
+like one leaning toward a level camera, or like a farther body that does not lean at all, and
+only the camera's pitch tells these apart (`bench/RESULTS.md` section 19d).
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ import torch
 from . import skeleton as S
 
 NUM_FEATURES = {1: (S.NUM_JOINTS - 1) * 2 + 2 + S.NUM_JOINTS, 2: (S.NUM_JOINTS - 1) * 2 + 3 + S.NUM_JOINTS}
+NUM_FEATURES[3] = NUM_FEATURES[2] + 3
+GRAVITY_VERSION = 3  # the first version that reads the camera's up
 DEFAULT_VERSION = 2
 # Velocity is tiny in normalised units; scale it to the size of the relative coordinates so
 # the raw features are of similar magnitude before standardisation.
@@ -50,9 +56,16 @@ def body_scale(rel: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
     return torch.where(torch.isfinite(scale) & (scale > 1e-6), scale, torch.ones_like(scale))
 
 
-def make_features(uv: torch.Tensor, confidence: torch.Tensor, version: int = DEFAULT_VERSION) -> torch.Tensor:
+def reads_gravity(version: int) -> bool:
+    """Whether features of `version` include the camera's up (and so need one)."""
+    return version >= GRAVITY_VERSION
+
+
+def make_features(uv: torch.Tensor, confidence: torch.Tensor, version: int = DEFAULT_VERSION,
+                  up: torch.Tensor | None = None) -> torch.Tensor:
     """Network input `(B, NUM_FEATURES[version], T)` from normalised image coordinates
-    `uv (B, T, 17, 2)` and confidences `(B, T, 17)` in [0, 1] (0 = missing)."""
+    `uv (B, T, 17, 2)` and confidences `(B, T, 17)` in [0, 1] (0 = missing); version 3 also
+    needs `up (B, 3)`, world up in each clip's camera frame (unit vectors)."""
     valid = confidence > 0
     root = fill_missing_root(uv[:, :, 0], valid[:, :, 0])
     rel = (uv[:, :, 1:] - root[:, :, None]) * valid[:, :, 1:, None]
@@ -63,7 +76,12 @@ def make_features(uv: torch.Tensor, confidence: torch.Tensor, version: int = DEF
     if version >= 2:
         scale = body_scale(rel, valid[:, :, 1:])[:, None, None]
         parts = [parts[0] / scale, velocity / scale, torch.log(scale).expand(B, T, 1)]
-    feats = torch.cat(parts + [confidence], dim=-1)
+    parts.append(confidence)
+    if reads_gravity(version):
+        if up is None:
+            raise ValueError(f"features of version {version} need the camera's up")
+        parts.append(up.to(uv.dtype)[:, None, :].expand(B, T, 3))
+    feats = torch.cat(parts, dim=-1)
     return feats.transpose(1, 2).contiguous()
 
 
@@ -76,6 +94,12 @@ def feature_missing_mask(confidence: torch.Tensor, version: int = DEFAULT_VERSIO
     extra = NUM_FEATURES[version] - coords.shape[-1]
     rest = torch.zeros(B, T, extra, dtype=torch.bool, device=confidence.device)
     return torch.cat([coords, rest], dim=-1).transpose(1, 2)
+
+
+def mirror_up(up: np.ndarray) -> np.ndarray:
+    """World up `(..., 3)` in the camera frame of the mirror image (`with_mirror_image`): X
+    negated (a mirrored view has the same pitch and the opposite roll)."""
+    return np.asarray(up) * np.array([-1.0, 1.0, 1.0])
 
 
 def with_mirror_image(uv: np.ndarray, confidence: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

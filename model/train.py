@@ -24,7 +24,8 @@ from . import skeleton as S
 from .errors import InputError
 from .library import MotionLibrary, build_library
 from .mocap.rig_mapper import read_joint_map
-from .network import MotioNet, NetworkConfig, RotationDiscriminator
+from .network import MotioNet, NetworkConfig, RotationDiscriminator, with_appended_features
+from .preprocess import reads_gravity
 from .sampler import Batch, Sampler, SamplerConfig
 
 
@@ -59,7 +60,12 @@ class TrainConfig:
     # kinematics, losses and the output heads stay fp32). Faster on CPUs with AMX or
     # AVX512-BF16 (bench/RESULTS.md, section 4); possibly slower where bf16 is emulated (not measured).
     precision: str = "fp32"
-    features: int = 2  # preprocessing version
+    features: int = 2  # preprocessing version (3: the network also reads the camera's up)
+    # Feature version 3 reads the clip's world up in the camera frame; training hands it the
+    # true up turned by a random error whose median is this many degrees, the size of the
+    # gravity network's error (`model.gravity`: median 4.2 degrees on validation), so the
+    # network learns to trust the estimate only as far as it deserves.
+    gravity_input_error_deg: float = 4.0
     seed: int = 0
     checkpoint_every: int = 50  # steps
     # Every this many steps (0: never), also keep the inference network as
@@ -192,6 +198,27 @@ def sample_training_batch(sampler: Sampler, batch_size: int) -> tuple[Batch, Bat
     return batch, sampler.sample_tpose(max(2, batch_size // 8), frames=batch.uv.shape[1])
 
 
+# The median of |N(0, 1)| in two dimensions (Rayleigh): the error angle of `estimated_up` is
+# sigma times this at the median.
+_RAYLEIGH_MEDIAN = math.sqrt(2.0 * math.log(2.0))
+
+
+def estimated_up(up: torch.Tensor, median_error_deg: float, generator: torch.Generator) -> torch.Tensor:
+    """Unit vectors `(B, 3)`: each true up `(B, 3)` turned by a random error about a random
+    axis perpendicular to it, the angle Rayleigh-distributed with median `median_error_deg`
+    (two independent Gaussian tilts, as pitch and roll errors are): what a gravity estimate
+    would hand the network at inference."""
+    up = nn.functional.normalize(up.float(), dim=-1)
+    if median_error_deg <= 0:
+        return up
+    sigma = math.radians(median_error_deg) / _RAYLEIGH_MEDIAN
+    tilt = torch.randn(up.shape, generator=generator) * sigma
+    tilt = tilt - (tilt * up).sum(-1, keepdim=True) * up  # in the plane perpendicular to up
+    angle = tilt.norm(dim=-1, keepdim=True)
+    axis_dir = tilt / angle.clamp_min(1e-12)
+    return nn.functional.normalize(up * torch.cos(angle) + axis_dir * torch.sin(angle), dim=-1)
+
+
 def compute_feature_stats(net: MotioNet, sampler: Sampler, batches: int = 24, batch_size: int = 32) -> None:
     """Standardisation statistics of the input features over simulated detector output."""
     from .preprocess import feature_missing_mask, make_features
@@ -200,7 +227,7 @@ def compute_feature_stats(net: MotioNet, sampler: Sampler, batches: int = 24, ba
     version, width = net.config.features, net.norm.mean.shape[0]
     for _ in range(batches):
         b = sampler.sample(batch_size)
-        feats.append(make_features(b.uv, b.confidence, version).transpose(1, 2).reshape(-1, width))
+        feats.append(make_features(b.uv, b.confidence, version, b.up).transpose(1, 2).reshape(-1, width))
         masks.append(feature_missing_mask(b.confidence, version).transpose(1, 2).reshape(-1, width))
     x = torch.cat(feats)
     present = ~torch.cat(masks)
@@ -225,7 +252,7 @@ def val_mpjpe_mm(net: nn.Module, batches: Batch | Sequence[Batch]) -> float:
     total, frames = 0.0, 0
     with torch.no_grad():
         for batch in batches:
-            bones, quats, _, _ = net(batch.uv, batch.confidence)
+            bones, quats, _, _ = net(batch.uv, batch.confidence, batch.up)  # the true up: no estimate here
             ratio = torch.tensor([S.stature(t.numpy()) / S.stature(p.numpy()) for t, p in zip(batch.bones, bones)])
             joints = L.root_relative_positions(bones * ratio[:, None], quats)
             err = (joints - batch.positions).norm(dim=-1).mean(dim=-1)  # (B, T) skeleton units
@@ -400,9 +427,14 @@ class Trainer:
         network (same width, preprocessing and feature statistics), and this network may have
         more E_Q stages than the file. Those new stages start with BatchNorm scales of zero, so
         they add nothing at first and the grown network computes exactly what the file's did
-        (a zero-initialised residual branch). A checkpoint's discriminator is taken too."""
+        (a zero-initialised residual branch). A file of feature version 2 may start a network
+        of version 3, which reads the camera's up too (`network.with_appended_features`: zero
+        weights on it at first). A checkpoint's discriminator is taken too."""
         obj = CK.load_dict(path)
         source = {k: v.float() if v.is_floating_point() else v for k, v in obj["model"].items()}
+        source_features = int({"features": 1, **obj.get("network_config", {})}["features"])
+        if source_features == 2 and self.cfg.features == 3:  # the same network, now also reading the camera's up
+            source = with_appended_features(source, 2, 3)
         own = self.net.state_dict()
         wrong = [k for k, v in source.items() if k not in own or own[k].shape != v.shape]
         if wrong:
@@ -446,6 +478,14 @@ class Trainer:
         frozen = {name: p.detach() for name, p in disc.named_parameters()}
         return torch.func.functional_call(disc, frozen, (quats,))
 
+    def _gravity_input(self, up: torch.Tensor) -> torch.Tensor | None:
+        """What a gravity-reading network (feature version 3) is handed for the batch's true
+        up `(B, 3)`: `estimated_up`, drawn from the sampler's generator (so a resume repeats
+        it); None for other networks."""
+        if not reads_gravity(self.cfg.features):
+            return None
+        return estimated_up(up, self.cfg.gravity_input_error_deg, self.sampler.generator)
+
     def train_step(self) -> StepLosses:
         w = self.cfg.weights
         batch, tpose = sample_training_batch(self.sampler, self.cfg.batch_size)
@@ -456,7 +496,8 @@ class Trainer:
         # expects exactly one forward per backward.
         n = self.cfg.batch_size
         with self._autocast():
-            bones, quats, depth, logits = self.net(torch.cat([batch.uv, tpose.uv]), torch.cat([batch.confidence, tpose.confidence]))
+            bones, quats, depth, logits = self.net(torch.cat([batch.uv, tpose.uv]), torch.cat([batch.confidence, tpose.confidence]),
+                                                   self._gravity_input(torch.cat([batch.up, tpose.up])))
         # (fp32 even under bf16 autocast: the heads run in fp32, `network.in_fp32`)
         tq = quats[n:]
         bones, quats, depth, logits = bones[:n], quats[:n], depth[:n], logits[:n]

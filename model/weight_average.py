@@ -75,27 +75,31 @@ class _OnInputs(nn.Module):
         self.net = net
 
     def forward(self, inputs: dict):
-        return self.net(inputs["uv"], inputs["confidence"])
+        return self.net(inputs["uv"], inputs["confidence"], inputs.get("up"))
 
 
-def refresh_batch_norm(net: MotioNet, inputs: Sequence[tuple[torch.Tensor, torch.Tensor]]) -> MotioNet:
+def refresh_batch_norm(net: MotioNet, inputs: Sequence[tuple[torch.Tensor, ...]]) -> MotioNet:
     """Re-estimate every BatchNorm's running mean and variance of `net` from `inputs`, pairs of
-    (uv `(B, T, 17, 2)`, confidence `(B, T, 17)`), as a cumulative average over all of them, and
+    (uv `(B, T, 17, 2)`, confidence `(B, T, 17)`), or triples with the camera's up `(B, 3)` for
+    a network that reads it, as a cumulative average over all of them, and
     return `net` in eval mode. Weights are not touched. The inputs must be what training fed
     the network (`model.train.sample_training_batch`: motion and T-pose samples in one pass);
     statistics of motion alone differ by up to 40 % in a layer's variance, and a network given
     them is far worse (132 mm MPJPE against 42 on validation)."""
     with torch.no_grad():
-        update_bn([{"uv": uv, "confidence": conf} for uv, conf in inputs], _OnInputs(net))
+        update_bn([{"uv": item[0], "confidence": item[1], "up": item[2] if len(item) > 2 else None}
+                   for item in inputs], _OnInputs(net))
     return net.eval()
 
 
-def training_inputs(sampler: Sampler, batches: int, batch_size: int = 16) -> list[tuple[torch.Tensor, torch.Tensor]]:
-    """`batches` network inputs drawn as training draws them (`sample_training_batch`)."""
+def training_inputs(sampler: Sampler, batches: int, batch_size: int = 16) -> list[tuple[torch.Tensor, ...]]:
+    """`batches` network inputs (uv, confidence, the true camera up) drawn as training draws
+    them (`sample_training_batch`)."""
     out = []
     for _ in range(batches):
         batch, tpose = sample_training_batch(sampler, batch_size)
-        out.append((torch.cat([batch.uv, tpose.uv]), torch.cat([batch.confidence, tpose.confidence])))
+        out.append((torch.cat([batch.uv, tpose.uv]), torch.cat([batch.confidence, tpose.confidence]),
+                    torch.cat([batch.up, tpose.up])))
     return out
 
 
