@@ -34,6 +34,7 @@ from . import checkpoint as CK
 from . import skeleton as S
 from .errors import InputError
 from .network import MotioNet
+from .world_eval import f1
 
 CONTACT_ROWS = slice(S.NUM_ROTATED * 4 + 1, S.NUM_ROTATED * 4 + 3)  # (right, left) logits of E_Q's head
 L2_TO_START = 1e-4
@@ -90,11 +91,9 @@ def _bce(w: torch.Tensor, b: torch.Tensor, x: torch.Tensor, y: torch.Tensor) -> 
 
 
 def _f1(w: torch.Tensor, b: torch.Tensor, x: torch.Tensor, y: torch.Tensor) -> tuple[float, float]:
-    said = (x @ w.T + b) > 0
-    truth = y > 0.5
-    tp = float((said & truth).sum())
-    denom = float(said.sum() + truth.sum())
-    return (float("nan") if denom == 0 else 2.0 * tp / denom), float(said.float().mean())
+    """F1 of the read-out (p > 0.5) against the labels, both feet pooled, and its share said in contact."""
+    said = ((x @ w.T + b) > 0).numpy()
+    return f1(said, (y > 0.5).numpy()), float(said.mean())
 
 
 def fit_contact_rows(w0: torch.Tensor, b0: torch.Tensor, x: torch.Tensor, y: torch.Tensor,

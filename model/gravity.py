@@ -26,7 +26,7 @@ import torch
 from torch import nn
 
 from . import camera as C
-from .preprocess import with_mirror_image
+from .preprocess import mirror_up, with_mirror_image
 from .view_net import ViewNet, ViewNetConfig, load_view_net, save_view_net
 
 DEFAULT_GRAVITY_WEIGHTS = Path(__file__).resolve().parent.parent / "weights" / "gravity_default.pt"
@@ -111,7 +111,7 @@ def estimate_gravity(net: GravityNet, uv: np.ndarray, confidence: np.ndarray, fl
     up_t, w_t = net(torch.tensor(views_uv, dtype=torch.float32), torch.tensor(views_conf, dtype=torch.float32))
     up_t, w_t = up_t.numpy().astype(np.float64), w_t.numpy().astype(np.float64)
     if flip:
-        up_t[1, :, 0] *= -1.0
+        up_t[1] = mirror_up(up_t[1])
     weight = w_t.mean(axis=0)  # (T,), sums to 1
     per_frame = up_t.mean(axis=0)
     per_frame /= np.linalg.norm(per_frame, axis=-1, keepdims=True)

@@ -185,13 +185,11 @@ def with_appended_features(state: dict, old_version: int, new_version: int) -> d
     `preprocess.make_features`): the input weights of the new features are zero and their
     standardisation is the identity, so the network computes exactly what it did, whatever
     the new features hold, until training teaches it to use them."""
-    old_n, new_n = NUM_FEATURES[old_version], NUM_FEATURES[new_version]
-    if new_n < old_n or (old_version, new_version) not in ((2, 3), (old_version, old_version)):
+    if (old_version, new_version) != (2, 3):
         raise ValueError(f"cannot grow features {old_version} -> {new_version}")
+    old_n = NUM_FEATURES[old_version]
+    extra = NUM_FEATURES[new_version] - old_n
     out = dict(state)
-    extra = new_n - old_n
-    if extra == 0:
-        return out
     out["norm.mean"] = torch.cat([state["norm.mean"], torch.zeros(extra, 1, dtype=state["norm.mean"].dtype)])
     out["norm.std"] = torch.cat([state["norm.std"], torch.ones(extra, 1, dtype=state["norm.std"].dtype)])
     for key in ("skeleton.body.0.0.weight", "rotation.expand.0.weight"):  # (C, inputs, k); E_Q's inputs end with the bones
