@@ -18,6 +18,12 @@ Variants (all with the shipped MotioNet weights and the 2D fit):
   "+level0": all of it);
 - any variant with "+rule@SPEED:ABOVE_MM": the motion rule (`contacts.still_and_down`) with
   those limits (m/s, mm above the standing ankle height);
+- foot IK as `motionet video` runs it (`postprocess.feet.FLOOR_IK_OPTIONS`: the body lifted or
+  lowered onto the planted feet first), unless the name asks otherwise: "+legs": only the legs
+  bend (the IK before section 20a); "+root": the root also moves across the floor; "+rooty": only
+  its height; "+root~S" / "+rooty~S": the root's shift smoothed over S seconds instead of
+  `foot_ik.ROOT_SMOOTH_S`; "+root4" / "+rooty4": the shift ramping over the legs' 4-frame blend
+  instead of `foot_ik.ROOT_BLEND_S`;
 - any variant with "net-contacts" in its name: the contact network (`model.contact_net`,
   `--contacts`) in place of E_Q's contact head, e.g. gravity+net-contacts+contacts.
 
@@ -43,6 +49,20 @@ from model.inference import load_predictor  # noqa: E402
 from model.library import MotionLibrary, build_library  # noqa: E402
 from model.postprocess import contacts as PC  # noqa: E402
 from model.world_eval import evaluate_world  # noqa: E402
+
+
+def ik_options(variant: str) -> dict:
+    """`foot_ik` keyword arguments that a variant's name asks for (see the module docstring)."""
+    if "+legs" in variant:
+        return {"root_first": False}
+    if "+root" not in variant:
+        return {}
+    options = {"root_first": True, "root_vertical_only": "+rooty" in variant}
+    if "+root4" in variant or "+rooty4" in variant:
+        options["root_blend_s"] = None
+    if "+root" in variant and "~" in variant.split("+root", 1)[1].split("+")[0]:
+        options["root_smooth_s"] = float(variant.split("+root", 1)[1].split("+")[0].split("~")[1])
+    return options
 
 
 def main() -> None:
@@ -102,6 +122,7 @@ def main() -> None:
         m = evaluate_world(lib, pred, clean=not a.noisy, oracle_gravity=variant == "oracle",
                            motion_contacts="+contacts" in variant or variant == "oracle",
                            keep_planted=not variant.endswith("-planted"), view_contacts="+view" in variant,
+                           ik_options=ik_options(variant),
                            per_clip=clips)
         PC.still_in_view, PC.still_and_down = view_rule, rule  # this variant's limits end with it
         results["variants"][name] = {**m.to_dict(), "seconds": round(time.perf_counter() - t0, 1)}

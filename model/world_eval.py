@@ -24,6 +24,15 @@ Metrics (frame-weighted over clips unless said otherwise):
   contact_precision / contact_recall: both feet pooled, to tell false alarms from misses;
 - floor_error_mm: mean |predicted - true| ankle height above the floor over the frames where
   the mocap foot is in contact (a floating or sinking foot scores its height);
+- foot_slide_mm: mean ankle displacement (3-D, mm per frame at `MODEL_FPS`) between consecutive
+  frames where the mocap foot is in contact in both, the prediction scaled to the true stature:
+  how far a planted foot skates in the output (GVHMR's "foot sliding", on ankles). The mocap's
+  own figure is foot_slide_truth_mm, since its labels allow up to 0.12 m/s;
+- root_error_mm: mean distance of the predicted world root from the true one after one rotation
+  about the vertical and one translation for the whole clip (the prediction scaled to the true
+  stature): whether the path through the room is right, which root-relative numbers ignore;
+- root_accel_error_mm: mean |predicted - true| acceleration of the world root (mm/frame^2):
+  jitter that the world placement and foot IK add to the path;
 - pmpjpe_mm: per-frame Procrustes error of the same run, for reference;
 - torso_lean_by_pitch_deg: torso_lean_error_deg over the clips in each band of true camera
   pitch (`PITCH_BANDS`), because a high camera is where real footage leaned most (issue #18).
@@ -69,6 +78,10 @@ class WorldMetrics:
     contact_precision: float  # both feet; NaN when the output claims no contact
     contact_recall: float  # both feet; NaN when the labels have none
     floor_error_mm: float
+    foot_slide_mm: float
+    foot_slide_truth_mm: float
+    root_error_mm: float
+    root_accel_error_mm: float
     up_from: dict  # how often each kind of evidence set world up: {"plane": n, "gravity": n, ...}
     # torso_lean_error_deg over the clips whose true camera pitch lies in each band (PITCH_BANDS;
     # NaN for an empty band): a camera looking down steeply is where real footage leaned most.
@@ -78,19 +91,38 @@ class WorldMetrics:
         return asdict(self)
 
 
-def yaw_scale_align(pred: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Best single rotation about +Y and scale (least squares) of `pred (N, J, 3)` onto
-    `target (N, J, 3)`, both already root-relative; returns the aligned `pred`."""
-    p, t = pred.reshape(-1, 3), target.reshape(-1, 3)
-    # Rotation about Y by a: x' = cos a x + sin a z, z' = -sin a x + cos a z.
+def _best_yaw(p: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The rotation `(3, 3)` about +Y that best maps points `p (N, 3)` onto `t (N, 3)` (least
+    squares, closed form). Rotation about Y by a: x' = cos a x + sin a z, z' = -sin a x + cos a z."""
     a = np.sum(p[:, 0] * t[:, 0] + p[:, 2] * t[:, 2])
     b = np.sum(p[:, 2] * t[:, 0] - p[:, 0] * t[:, 2])
     ang = np.arctan2(b, a)
     c, s = np.cos(ang), np.sin(ang)
-    rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-    rp = p @ rot.T
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def yaw_scale_align(pred: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Best single rotation about +Y and scale (least squares) of `pred (N, J, 3)` onto
+    `target (N, J, 3)`, both already root-relative; returns the aligned `pred`."""
+    p, t = pred.reshape(-1, 3), target.reshape(-1, 3)
+    rp = p @ _best_yaw(p, t).T
     scale = np.sum(rp * t) / max(np.sum(rp * rp), 1e-12)
     return (scale * rp).reshape(pred.shape)
+
+
+def yaw_translation_align(pred: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Best single rotation about +Y and translation (least squares, no scale) of the
+    trajectory `pred (T, 3)` onto `target (T, 3)`; returns the aligned `pred`."""
+    p, t = np.asarray(pred, dtype=np.float64), np.asarray(target, dtype=np.float64)
+    pc, tc = p - p.mean(axis=0), t - t.mean(axis=0)
+    return pc @ _best_yaw(pc, tc).T + t.mean(axis=0)
+
+
+def contact_slides(ankles: np.ndarray, contact: np.ndarray) -> np.ndarray:
+    """Ankle displacements `(M,)` (units of `ankles (T, 2, 3)`) between consecutive frames in
+    which `contact (T, 2)` holds for that foot in both, pooled over both feet."""
+    step = np.linalg.norm(np.diff(ankles, axis=0), axis=-1)  # (T-1, 2)
+    return step[contact[1:] & contact[:-1]]
 
 
 def torso_direction(joints: np.ndarray) -> np.ndarray:
@@ -152,7 +184,8 @@ def _keypoints(batch: Batch) -> tuple[Keypoints2D, float]:
 
 
 def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gravity: bool = False,
-                       motion_contacts: bool = True, keep_planted: bool = True, view_contacts: bool = False) -> dict:
+                       motion_contacts: bool = True, keep_planted: bool = True, view_contacts: bool = False,
+                       ik_options: dict | None = None) -> dict:
     """One clip's raw world-frame errors (see the module docstring). oracle_gravity: align with
     the true world up instead of the estimate (an upper bound that isolates the pose's share)."""
     from .postprocess import world as W
@@ -171,7 +204,7 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
     motion, align = W.to_world(motion, gravity=gravity)
     motion = plant_feet(motion, motion_contacts=motion_contacts, pin=foot_ik, view_axis=align.view_axis(),
                         camera_centre=align.translation if keep_planted else None,
-                        view_contacts=view_contacts).motion
+                        view_contacts=view_contacts, ik_options=ik_options).motion
     pred = motion.positions()
     true_up = batch.up[0].numpy().astype(np.float64)
 
@@ -197,10 +230,17 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
     # the height rescale) and compared where the mocap foot is down.
     ratio = S.stature(true_bones) / S.stature(motion.bones)
     floor_err = np.abs(pred[:, _FEET, 1] * ratio - true_world[:, _FEET, 1])[truth] * 1000.0
+    slide = contact_slides(pred[:, _FEET] * ratio, truth) * 1000.0
+    slide_truth = contact_slides(true_world[:, _FEET], truth) * 1000.0
+    root_pred, root_true = pred[:, 0] * ratio, true_world[:, 0]
+    root_err = np.linalg.norm(yaw_translation_align(root_pred, root_true) - root_true, axis=-1) * 1000.0
+    accel = lambda x: np.diff(x, n=2, axis=0)  # noqa: E731
+    root_accel = np.linalg.norm(accel(root_pred) - accel(root_true), axis=-1) * 1000.0
     return {
         "gravity_mpjpe": g_err, "lean": lean, "lean_from_vertical": from_vertical, "pmpjpe": p_err,
         "up": up_err, "pitch": pitch_err, "roll": roll_err, "said": said, "truth": truth,
-        "floor": floor_err, "method": align.ground_method, "camera_pitch": float(tp),
+        "floor": floor_err, "slide": slide, "slide_truth": slide_truth, "root": root_err,
+        "root_accel": root_accel, "method": align.ground_method, "camera_pitch": float(tp),
         "network": getattr(predictor, "last_network", ""),
     }
 
@@ -227,9 +267,18 @@ def combine(parts: list[dict]) -> WorldMetrics:
         contact_precision=_share(said & truth, said),
         contact_recall=_share(said & truth, truth),
         floor_error_mm=float(floor.mean()) if floor.size else float("nan"),
+        foot_slide_mm=_mean(cat("slide")),
+        foot_slide_truth_mm=_mean(cat("slide_truth")),
+        root_error_mm=_mean(cat("root")),
+        root_accel_error_mm=_mean(cat("root_accel")),
         up_from=methods,
         torso_lean_by_pitch_deg=_lean_by_pitch(parts),
     )
+
+
+def _mean(values: np.ndarray) -> float:
+    """Mean of `values`; NaN when empty."""
+    return float(values.mean()) if values.size else float("nan")
 
 
 def _lean_by_pitch(parts: list[dict]) -> dict:
@@ -253,7 +302,8 @@ def clip_summary(name: str, part: dict) -> dict:
             "camera_pitch_deg": float(part["camera_pitch"]),
             "gravity_mpjpe_mm": mean(part["gravity_mpjpe"]), "up_error_deg": float(part["up"]),
             "pitch_error_deg": float(part["pitch"]), "roll_error_deg": float(part["roll"]),
-            "floor_error_mm": mean(part["floor"]), "up_from": part["method"],
+            "floor_error_mm": mean(part["floor"]), "foot_slide_mm": mean(part["slide"]),
+            "root_error_mm": mean(part["root"]), "up_from": part["method"],
             "contact_f1_right": f1(part["said"][:, 0], part["truth"][:, 0]),
             "contact_f1_left": f1(part["said"][:, 1], part["truth"][:, 1]),
             "network": part.get("network", "")}
@@ -262,17 +312,19 @@ def clip_summary(name: str, part: dict) -> dict:
 def evaluate_world(library: MotionLibrary, predictor, clean: bool = True, seed: int = 2020,
                    cameras: C.CameraRanges = C.WIDE_CAMERAS, foot_ik: bool = True,
                    oracle_gravity: bool = False, motion_contacts: bool = True, keep_planted: bool = True,
-                   view_contacts: bool = False, progress: Callable[[int, int], None] | None = None,
+                   view_contacts: bool = False, ik_options: dict | None = None,
+                   progress: Callable[[int, int], None] | None = None,
                    per_clip: list[dict] | None = None) -> WorldMetrics:
     """World-frame metrics of `predictor` over every clip of `library`, each seen by one seeded
     camera of `cameras` (the same cameras for every predictor and run). per_clip: a list that
-    receives each clip's `clip_summary`, to see which clips carry the error."""
+    receives each clip's `clip_summary`, to see which clips carry the error. ik_options: keyword
+    arguments for `postprocess.foot_ik.foot_ik`."""
     cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0, camera=cameras)
     sampler = Sampler(library, cfg, seed=seed)
     parts = []
     for i, clip in enumerate(library.clips):
         parts.append(clip_world_metrics(sampler.sample_clip(clip, clean=clean), predictor, foot_ik, oracle_gravity,
-                                        motion_contacts, keep_planted, view_contacts))
+                                        motion_contacts, keep_planted, view_contacts, ik_options))
         if per_clip is not None:
             per_clip.append(clip_summary(clip.name, parts[-1]))
         if progress:

@@ -197,6 +197,8 @@ def test_evaluate_json_names_skipped_files_and_scores_each_clip(tmp_path, capsys
     assert (short["clips"], short["frames"]) == (len(MIXED), report["frames"])
     assert short["pmpjpe_mm"] == pytest.approx(report["noisy"]["pmpjpe_mm"])
     assert report["subsets_noisy"]["long_clips"]["pmpjpe_mm"] is None
+    world = report["world_clean"]  # the path through the room and the planted feet, beside the pose
+    assert world["root_error_mm"] > 0 and world["root_accel_error_mm"] > 0 and world["foot_slide_truth_mm"] >= 0
     code, out, err = run(capsys, "evaluate", folder, "--per-clip", "--threads", "1", "--no-refine", "--strict")
     assert code == 2 and err.count("\n") == 1 and "empty.bvh" in err  # --strict: the first bad file
     for name in ("has_nan.bvh", "truncated.bvh", "robot.bvh", "empty.bvh"):
@@ -204,5 +206,6 @@ def test_evaluate_json_names_skipped_files_and_scores_each_clip(tmp_path, capsys
     code, out, err = run(capsys, "evaluate", folder, "--per-clip", "--threads", "1", "--no-refine")
     assert code == 0, err
     assert "short clips (<= 180 frames)" in out[out.index("by clip length and pose"):]
+    assert "root path error (mm)" in out and "foot skating in contact (mm/frame)" in out
     table = out[out.index("P-MPJPE per clip"):]
     assert all(name in table for name in MIXED)

@@ -12,7 +12,8 @@ from model import quaternion as Q
 from model import skeleton as S
 from model.motion import Motion
 from model.postprocess import clean_contacts, foot_ik, solve_two_bone
-from model.postprocess.foot_ik import contact_runs, pin_targets, rotations_between, smoothstep
+from model.postprocess.foot_ik import (contact_runs, pin_targets, root_shift, rotations_between,
+                                      smoothstep)
 
 BONES = np.array([0.11, 0.44, 0.41, 0.12, 0.26, 0.11, 0.17, 0.16, 0.29, 0.25])
 R_HIP, R_KNEE, R_ANKLE = 1, 2, 3
@@ -226,3 +227,108 @@ def test_rotations_between_matches_scipy_align_vectors():
         np.testing.assert_allclose(r[i].as_matrix(), ref.as_matrix(), atol=1e-9)
     assert r[4].magnitude() == pytest.approx(0.0, abs=1e-12)
     assert r[5].magnitude() == pytest.approx(np.pi)
+
+
+def test_root_shift_by_hand():
+    T = 6
+    ankles = np.zeros((T, 2, 3))
+    pins = np.zeros((T, 2, 3))
+    pins[:, 0] = [0.01, 0.02, 0.0]
+    pins[:, 1] = [0.03, 0.0, -0.04]
+    inside = np.ones((T, 2), bool)
+    weights = np.zeros((T, 2))
+    weights[0] = [1.0, 0.0]  # one foot: its whole offset
+    weights[1] = [0.5, 0.0]  # half weight: half of it
+    weights[2] = [1.0, 1.0]  # both: their mean
+    weights[3] = [1.0, 0.5]  # 1.5 in all: the weighted mean
+    weights[4] = [0.25, 0.25]  # 0.5 in all: each pulls by its weight
+    want = np.array([[0.01, 0.02, 0.0], [0.005, 0.01, 0.0], [0.02, 0.01, -0.02],
+                     [(0.01 + 0.015) / 1.5, 0.02 / 1.5, -0.02 / 1.5],
+                     [0.01, 0.005, -0.01], [0.0, 0.0, 0.0]])
+    shift = root_shift(ankles, inside, pins, weights, 30.0, smooth_s=0.0)
+    np.testing.assert_allclose(shift, want, atol=1e-15)
+    vertical = root_shift(ankles, inside, pins, weights, 30.0, smooth_s=0.0, vertical_only=True)
+    np.testing.assert_allclose(vertical[:, 1], want[:, 1], atol=1e-15)
+    assert not vertical[:, [0, 2]].any()
+    # Smoothing keeps a constant offset.
+    np.testing.assert_allclose(root_shift(ankles, inside, pins, weights, 30.0), want, atol=1e-12)
+
+
+def test_root_shift_holds_the_edge_offset_in_the_blends_and_smooths_inside():
+    """The right foot is pinned on frames 4-7 (pin at z = 0) and swings in from z = 0.5 before:
+    in the blend the body takes the offset of the first pinned frame, not the swing's distance."""
+    T = 10
+    ankles = np.zeros((T, 2, 3))
+    ankles[:4, 0, 2] = [0.5, 0.4, 0.3, 0.2]  # swinging in
+    ankles[4:8, 0, 2] = [-0.02, -0.01, 0.01, 0.02]  # drifting while pinned
+    ankles[8:, 0, 2] = [0.2, 0.4]
+    inside = np.zeros((T, 2), bool)
+    inside[4:8, 0] = True
+    pins = np.zeros((T, 2, 3))
+    weights = np.zeros((T, 2))
+    weights[:, 0] = [0.0, 0.0, 0.5, 0.9, 1, 1, 1, 1, 0.9, 0.5]
+    raw = root_shift(ankles, inside, pins, weights, 30.0, smooth_s=0.0)
+    np.testing.assert_allclose(raw[4:8, 2], [0.02, 0.01, -0.01, -0.02], atol=1e-15)
+    np.testing.assert_allclose(raw[[2, 3, 8, 9], 2], [0.5 * 0.02, 0.9 * 0.02, 0.9 * -0.02, 0.5 * -0.02], atol=1e-15)
+    assert not raw[:2].any() and not raw[:, :2].any()
+    # Smoothed, a one-frame jolt inside spreads over its neighbours inside.
+    jolted = ankles.copy()
+    jolted[5, 0, 2] = -0.07
+    smooth = root_shift(jolted, inside, pins, weights, 30.0)
+    assert 0.01 < smooth[5, 2] < 0.07 and smooth[4, 2] > 0.02 and smooth[6, 2] > -0.01
+    assert not smooth[:2].any()
+
+
+def drifting_stance(T: int = 60) -> Motion:
+    """The legs hold one pose while the whole figure drifts 8 mm a frame forward and sinks
+    2 mm a frame, the right foot labelled planted on frames 20-39: the slide a misplaced root
+    gives a planted foot."""
+    rot = Q.np_qidentity((T, S.NUM_JOINTS))
+    rot[:, R_HIP] = _rotx(np.full(T, -0.3))
+    rot[:, R_KNEE] = _rotx(np.full(T, 0.6))
+    rot[:, L_HIP] = _rotx(np.full(T, 0.2))
+    rot[:, L_KNEE] = _rotx(np.full(T, 0.3))
+    frames = np.arange(T)
+    root = np.column_stack([np.zeros(T), 0.9 - 0.002 * frames, 0.008 * frames])
+    contacts = np.zeros((T, 2))
+    contacts[20:40, 0] = 0.9
+    return Motion(BONES, rot, root, contacts, 30.0)
+
+
+def test_root_first_moves_the_body_and_keeps_the_legs():
+    motion = drifting_stance()
+    legs_only, _ = foot_ik(motion)
+    body, report = foot_ik(motion, root_first=True)
+    p0, p_legs, p_body = motion.positions(), legs_only.positions(), body.positions()
+    pin = p0[20:40, R_ANKLE].mean(axis=0)
+    for out in (p_legs, p_body):  # both hold the pin
+        assert np.max(np.linalg.norm(out[20:40, R_ANKLE] - pin, axis=-1)) < 1e-6
+    # Bending the legs, the knee angle swings by tenths of a radian across the interval; moving
+    # the body first leaves almost nothing to bend away from the smoothing's ends.
+    def knee_change(out):
+        return np.abs(Q.to_scipy(out.rotations[22:38, R_KNEE]).magnitude() - 0.6).max()
+    assert knee_change(legs_only) > 0.05
+    assert knee_change(body) < 5e-3
+    # The root took the drift: within the interval it stands where it stood on average.
+    mid_root = motion.root_positions[20:40].mean(axis=0)
+    assert np.abs(body.root_positions[22:38] - mid_root).max() < 2e-3
+    assert report.max_root_shift_mm == pytest.approx(
+        1000 * np.linalg.norm(body.root_positions - motion.root_positions, axis=-1).max())
+    # The shift ramps in over ROOT_BLEND_S (12 frames) before the contact and out after it,
+    # monotonically; farther away nothing moves. Bone lengths are kept.
+    shift = body.root_positions - motion.root_positions
+    assert np.array_equal(body.root_positions[:7], motion.root_positions[:7])
+    assert np.array_equal(body.root_positions[53:], motion.root_positions[53:])
+    assert np.all(np.diff(np.abs(shift[7:21, 2])) >= -1e-12) and np.all(np.diff(np.abs(shift[39:53, 2])) <= 1e-12)
+    assert np.array_equal(body.rotations[:15], motion.rotations[:15])
+    for parent, child in ((R_HIP, R_KNEE), (R_KNEE, R_ANKLE)):
+        np.testing.assert_allclose(np.linalg.norm(p_body[:, child] - p_body[:, parent], axis=-1),
+                                   np.linalg.norm(p0[:, child] - p0[:, parent], axis=-1), atol=1e-9)
+
+
+def test_root_first_without_contacts_changes_nothing():
+    motion = drifting_stance().with_(contacts=np.zeros((60, 2)))
+    out, report = foot_ik(motion, root_first=True)
+    assert np.array_equal(out.root_positions, motion.root_positions)
+    assert np.array_equal(out.rotations, motion.rotations)
+    assert report.max_root_shift_mm == 0.0

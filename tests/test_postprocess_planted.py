@@ -209,3 +209,36 @@ def test_a_foot_still_in_the_image_is_planted_whatever_its_depth_does():
     x = np.concatenate([np.arange(25), np.full(short, 25), 25 + np.arange(T - 25 - short)]) / 30.0
     paused[:, left, 0] += 1.5 * x
     assert not still_in_view(paused, 30.0, HIGH_CAMERA)[:, 1].any()
+
+
+def test_on_the_floor_foot_ik_lowers_the_body_before_it_bends_the_legs():
+    """A figure standing on bent knees, floating 2.5 cm above the floor with both feet planted:
+    `plant_feet` (no motion contacts, no camera) puts both ankles at their standing height by
+    moving the body down, and leaves the legs as they were; the legs-only IK (`root_first=False`) reaches the
+    floor by straightening them instead, and moves nothing else."""
+    from model.postprocess.feet import FLOOR_IK_OPTIONS, plant_feet
+
+    assert FLOOR_IK_OPTIONS == {"root_first": True, "root_vertical_only": True}
+    from scipy.spatial.transform import Rotation
+
+    bent = standing()
+    rot = np.array(bent.rotations)
+    for hip, knee in ((1, 2), (4, 5)):  # knees bent, so a leg can also reach down by straightening
+        rot[:, hip] = Q.from_scipy(Rotation.from_rotvec(np.tile([-0.3, 0.0, 0.0], (T, 1))), (T,))
+        rot[:, knee] = Q.from_scipy(Rotation.from_rotvec(np.tile([0.6, 0.0, 0.0], (T, 1))), (T,))
+    bent = bent.with_(rotations=rot)
+    drop = bent.positions()[:, list(S.FEET), 1].mean(axis=1) - standing_ankle_height(BONES)
+    truth = bent.with_(root_positions=bent.root_positions - drop[:, None] * [0.0, 1.0, 0.0])
+    floating = truth.with_(root_positions=truth.root_positions + [0.0, 0.025, 0.0])
+    ground = standing_ankle_height(BONES)
+    body = plant_feet(floating, motion_contacts=False).motion
+    np.testing.assert_allclose(body.positions()[:, list(S.FEET), 1], ground, atol=1e-9)
+    np.testing.assert_allclose(body.root_positions, truth.root_positions, atol=1e-9)
+    np.testing.assert_allclose(body.rotations, floating.rotations, atol=1e-12)
+    legs = plant_feet(floating, motion_contacts=False, ik_options={"root_first": False}).motion
+    np.testing.assert_allclose(legs.positions()[:, list(S.FEET), 1], ground, atol=1e-6)
+    assert np.array_equal(legs.root_positions, floating.root_positions)
+    assert np.abs(legs.rotations - floating.rotations).max() > 1e-3
+    # In camera space (no floor) the default is the legs-only IK.
+    camera = plant_feet(floating, on_floor=False, motion_contacts=False).motion
+    assert np.array_equal(camera.root_positions, floating.root_positions)

@@ -12,7 +12,8 @@ from model import kinematics as K
 from model.motion import Motion
 from model.sampler import Sampler, SamplerConfig
 from model.synthetic import walking_library
-from model.world_eval import clip_world_metrics, combine, f1, yaw_scale_align
+from model.world_eval import (clip_world_metrics, combine, contact_slides, f1, yaw_scale_align,
+                              yaw_translation_align)
 
 
 def test_f1_by_hand():
@@ -60,6 +61,27 @@ def test_yaw_scale_align_undoes_a_known_yaw_and_scale():
     assert np.abs(yaw_scale_align(tilted, target) - target).max() > 0.05
 
 
+def test_yaw_translation_align_undoes_a_known_turn_and_shift():
+    rng = np.random.default_rng(3)
+    path = np.cumsum(rng.normal(size=(50, 3)) * [0.02, 0.005, 0.02], axis=0)
+    moved = Rotation.from_rotvec([0, -1.1, 0]).apply(path) + [2.0, 0.3, -1.0]
+    np.testing.assert_allclose(yaw_translation_align(moved, path), path, atol=1e-9)
+    # No scale: a path twice as long keeps its error.
+    centred = path - path.mean(axis=0)
+    doubled = yaw_translation_align(2.0 * centred, centred)
+    np.testing.assert_allclose(doubled, 2.0 * centred, atol=1e-9)
+
+
+def test_contact_slides_by_hand():
+    ankles = np.zeros((4, 2, 3))
+    ankles[:, 0, 0] = [0.0, 0.003, 0.007, 0.007]  # right: 3, 4, 0 mm steps
+    ankles[:, 1, 2] = [0.0, 0.0, 0.010, 0.030]  # left: 0, 10, 20 mm steps
+    contact = np.array([[1, 1], [1, 0], [1, 1], [0, 1]], bool)
+    # right: steps 0->1 and 1->2 are in contact at both ends; left: only step 2->3.
+    np.testing.assert_allclose(np.sort(contact_slides(ankles, contact)), [0.003, 0.004, 0.020])
+    assert contact_slides(ankles[:1], contact[:1]).size == 0
+
+
 class TruthPredictor:
     """Returns the batch's own camera-frame motion: every world-frame error must vanish."""
 
@@ -98,6 +120,15 @@ def test_the_truth_scores_zero(wide_batch):
     assert m.contact_precision == 1.0 and m.contact_recall == 1.0
     assert m.floor_error_mm < 5.0
     assert sum(m.up_from.values()) == 1
+    # Left where to_world put it, the path through the room and its jitter are the truth's, and
+    # a planted foot skates exactly as much as the mocap's does (the synthetic walker's do).
+    placed = combine([clip_world_metrics(wide_batch, TruthPredictor(wide_batch), foot_ik=False,
+                                         motion_contacts=False, keep_planted=False)])
+    assert placed.root_error_mm < 1e-6 and placed.root_accel_error_mm < 0.01  # float32 mocap
+    assert placed.foot_slide_mm == pytest.approx(placed.foot_slide_truth_mm, rel=1e-6)
+    assert placed.foot_slide_truth_mm > 1.0
+    # The slide onto the floor (`planted`) moves the body along its camera ray: the metric sees it.
+    assert 1.0 < m.root_error_mm < 50.0
 
 
 def test_motion_contacts_cost_little_on_a_perfect_motion(wide_batch):
@@ -159,8 +190,9 @@ def test_evaluate_world_hands_one_summary_per_clip_in_order(monkeypatch):
         return {"gravity_mpjpe": np.full(n, 50.0), "lean": lean, "lean_from_vertical": lean / 2,
                 "pmpjpe": np.full(n, 40.0),
                 "up": 3.0, "pitch": 1.0, "roll": 2.0, "said": np.ones((n, 2), bool),
-                "truth": np.ones((n, 2), bool), "floor": np.full(2 * n, 10.0), "method": "gravity",
-                "camera_pitch": next(pitches)}
+                "truth": np.ones((n, 2), bool), "floor": np.full(2 * n, 10.0), "slide": np.full(2 * n, 1.0),
+                "slide_truth": np.full(2 * n, 0.5), "root": np.full(n, 30.0), "root_accel": np.full(n, 2.0),
+                "method": "gravity", "camera_pitch": next(pitches)}
 
     monkeypatch.setattr(WE, "clip_world_metrics", canned)
     clips: list[dict] = []
@@ -173,6 +205,9 @@ def test_evaluate_world_hands_one_summary_per_clip_in_order(monkeypatch):
     bands = pooled.torso_lean_by_pitch_deg
     assert np.isnan(bands["-90..0"]) and bands["0..30"] == 2.0 and bands["30..90"] == 6.0
     assert all(c["contact_f1_left"] == 1.0 and c["floor_error_mm"] == 10.0 for c in clips)
+    assert all(c["foot_slide_mm"] == 1.0 and c["root_error_mm"] == 30.0 for c in clips)
+    assert pooled.foot_slide_mm == 1.0 and pooled.foot_slide_truth_mm == 0.5
+    assert pooled.root_error_mm == 30.0 and pooled.root_accel_error_mm == 2.0
 
 
 def test_contact_precision_and_recall_by_hand():
@@ -184,9 +219,11 @@ def test_contact_precision_and_recall_by_hand():
     part = {"gravity_mpjpe": np.zeros(4), "lean": np.zeros(4), "lean_from_vertical": np.zeros(4),
             "pmpjpe": np.zeros(4), "up": 0.0,
             "pitch": 0.0, "roll": 0.0, "said": said, "truth": truth, "floor": np.zeros(3), "method": "gravity",
-            "camera_pitch": 0.0}
+            "camera_pitch": 0.0, "slide": np.zeros(0), "slide_truth": np.zeros(0), "root": np.zeros(4),
+            "root_accel": np.zeros(2)}
     m = combine([part])
     assert m.contact_precision == pytest.approx(2 / 3) and m.contact_recall == pytest.approx(2 / 3)
     assert m.contact_f1_right == pytest.approx(0.5) and m.contact_f1_left == pytest.approx(1.0)
+    assert np.isnan(m.foot_slide_mm)  # no two consecutive contact frames to slide between
     none_said = combine([{**part, "said": np.zeros_like(said)}])
     assert np.isnan(none_said.contact_precision) and none_said.contact_recall == 0.0

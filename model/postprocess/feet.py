@@ -4,7 +4,9 @@ evaluation (`model.world_eval`) cannot drift apart."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -13,6 +15,15 @@ from .contacts import ContactReport, add_motion_contacts, add_view_contacts
 from .foot_ik import FootIKReport, foot_ik
 from .planted import PlantedReport, keep_planted
 from .world import standing_ankle_height
+
+
+# On the floor, foot IK first lifts or lowers the whole body onto the planted feet and bends the
+# legs only for what is left (`foot_ik(root_first=True, root_vertical_only=True)`). On training
+# subjects (CMU 02 + HDM05 bk, CMU 01 + HDM05 dg, clean and noisy) it lowered gravity-aligned
+# MPJPE by 0.07-1.5 mm, P-MPJPE by 0.5-1.9 mm and the floor error by 0.3-5.6 mm, for at most
+# 2.7 % more root acceleration error; moving the root across the floor too bent the legs even
+# less but shook the root's path more (bench/RESULTS.md section 20a).
+FLOOR_IK_OPTIONS: dict[str, Any] = {"root_first": True, "root_vertical_only": True}
 
 
 @dataclass(frozen=True)
@@ -25,7 +36,8 @@ class PlantedFeet:
 
 def plant_feet(motion: Motion, on_floor: bool = True, motion_contacts: bool = True,
                pin: bool = True, view_axis: np.ndarray | None = None,
-               camera_centre: np.ndarray | None = None, view_contacts: bool = False) -> PlantedFeet:
+               camera_centre: np.ndarray | None = None, view_contacts: bool = False,
+               ik_options: Mapping[str, Any] | None = None) -> PlantedFeet:
     """Contacts and foot IK for a motion placed by `world.to_world` (`on_floor`: its floor is
     Y = 0, so an ankle in contact stands `standing_ankle_height` above it) or left in camera
     space (no floor: no contacts are read from the motion, and each pin keeps its own mean
@@ -39,7 +51,8 @@ def plant_feet(motion: Motion, on_floor: bool = True, motion_contacts: bool = Tr
     read once more on the slid motion, and then foot IK runs. view_contacts: before the slide,
     also count a foot still in the image and level with the other foot as planted
     (`contacts.still_in_view`); off by default, because on training subjects it added more
-    false contacts than it found (bench/RESULTS.md section 17c)."""
+    false contacts than it found (bench/RESULTS.md section 17c). ik_options: keyword arguments
+    for `foot_ik` over `FLOOR_IK_OPTIONS` (on the floor), for comparing its settings."""
     ground_y = standing_ankle_height(motion.bones) if on_floor else None
     contact_report = None
     if on_floor and motion_contacts:
@@ -61,5 +74,6 @@ def plant_feet(motion: Motion, on_floor: bool = True, motion_contacts: bool = Tr
                                            contact_report.added_from_motion + again.added_from_motion)
     ik_report = None
     if pin:
-        motion, ik_report = foot_ik(motion, ground_y=ground_y)
+        options = {**(FLOOR_IK_OPTIONS if on_floor else {}), **(ik_options or {})}
+        motion, ik_report = foot_ik(motion, ground_y=ground_y, **options)
     return PlantedFeet(motion, contact_report, ik_report, planted_report)

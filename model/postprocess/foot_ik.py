@@ -8,6 +8,13 @@ interval. The ankle target is the pin inside the interval and a smooth-step blen
 original ankle trajectory and the pin over `blend_frames` frames on either side, so nothing
 pops. The hip and knee local rotations are then rewritten so that FK puts the ankle on the
 target; bone lengths are untouched because FK only rotates bone offsets.
+
+With `root_first`, the body is moved before the legs are bent: each frame's root takes the
+pin-weighted mean of the planted ankles' offsets from their pins, smoothed over `ROOT_SMOOTH_S`
+and held at the contact's edge in the blends (`root_shift`), and the legs then solve only what is left (two feet that disagree, and
+the smoothing's remainder). A planted foot that drifts because the whole figure is misplaced,
+the usual case for a root placed from one camera's depth, is then fixed where the error lies,
+and the leg keeps the pose the network gave it.
 """
 
 from __future__ import annotations
@@ -15,6 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
 from .. import quaternion as Q
@@ -33,6 +41,15 @@ assert tuple(leg[2] for leg in LEGS) == S.FEET
 # its own plane; a nearly straight leg (whose plane is noise) bends forward, as knees do.
 POLE_BIAS = 0.02
 
+# Standard deviation (seconds) of the Gaussian that smooths the root's shift with `root_first`:
+# a frame and a half at 30 fps, so the root does not take on the planted ankle's frame-to-frame
+# noise, while a drift over a step is followed.
+ROOT_SMOOTH_S = 0.05
+# How long (seconds) the root's shift takes to come in before a contact and go after it, with
+# `root_first`: longer than the legs' blend, because the whole body's path shows an abrupt
+# change more than a leg does (its acceleration grows as offset / ramp^2).
+ROOT_BLEND_S = 0.4
+
 
 @dataclass(frozen=True)
 class FootIKReport:
@@ -47,6 +64,7 @@ class FootIKReport:
     slide_mean_after_mm: float
     slide_max_after_mm: float
     max_correction_mm: float
+    max_root_shift_mm: float = 0.0  # with root_first; 0 otherwise
 
     def summary(self) -> str:
         """One line for logs."""
@@ -229,6 +247,40 @@ def solve_two_bone(
 # ---------------------------------------------------------------- the pass
 
 
+def root_shift(ankles: np.ndarray, pinned: np.ndarray, pins: np.ndarray, weights: np.ndarray, fps: float,
+               smooth_s: float = ROOT_SMOOTH_S, vertical_only: bool = False) -> np.ndarray:
+    """Per-frame root translation `(T, 3)` that moves planted ankles onto their pins.
+
+    ankles: `(T, 2, 3)` metres; pinned: `(T, 2)` bool, the frames inside a contact interval;
+    pins: `(T, 2, 3)`, the pin of each such frame's interval (any value elsewhere); weights:
+    `(T, 2)` pin weights in [0, 1] (`pin_targets`). A foot's offset is pin - ankle inside its
+    intervals, smoothed there with a Gaussian of `smooth_s` seconds (a normalised convolution,
+    so frames outside do not pull), and held at the nearest interval frame's value outside: in
+    the blend before a contact the ankle is still swinging in, and the body must not be pulled
+    towards where it will land. Each frame's shift is sum_f w_f offset_f / max(sum_f w_f, 1): one
+    planted foot moves the body onto its pin by its own weight, two by the mean of their offsets,
+    and a frame with no pin weight is not moved at all. vertical_only: only Y moves.
+    """
+    from scipy.ndimage import distance_transform_edt
+
+    w = np.asarray(weights, dtype=np.float64)
+    inside = np.asarray(pinned, dtype=bool)
+    offsets = np.where(inside[..., None], np.asarray(pins, dtype=np.float64) - np.asarray(ankles, dtype=np.float64), 0.0)
+    sigma = smooth_s * fps
+    if sigma > 0 and len(w) > 1:
+        smooth = lambda x: gaussian_filter1d(x, sigma, axis=0, mode="nearest")  # noqa: E731
+        mass = inside.astype(np.float64)[..., None]
+        offsets = np.where(inside[..., None], smooth(offsets) / np.maximum(smooth(mass), 1e-12), 0.0)
+    for foot in range(2):
+        if inside[:, foot].any() and not inside[:, foot].all():
+            nearest = distance_transform_edt(~inside[:, foot], return_distances=False, return_indices=True)[0]
+            offsets[:, foot] = offsets[nearest, foot]
+    shift = np.sum(w[..., None] * offsets, axis=1) / np.maximum(w.sum(axis=1), 1.0)[:, None]
+    if vertical_only:
+        shift[:, [0, 2]] = 0.0
+    return shift
+
+
 def _slides_mm(ankle: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """Ankle displacement `(M,)` mm between consecutive frames that are both in contact."""
     both = mask[1:] & mask[:-1]
@@ -242,6 +294,10 @@ def foot_ik(
     ground_y: float | None = None,
     max_gap_frames: int = 2,
     max_blip_frames: int = 2,
+    root_first: bool = False,
+    root_vertical_only: bool = False,
+    root_smooth_s: float = ROOT_SMOOTH_S,
+    root_blend_s: float | None = ROOT_BLEND_S,
 ) -> tuple[Motion, FootIKReport]:
     """Pin the ankles during predicted contact and re-solve the legs; see the module docstring.
 
@@ -251,8 +307,12 @@ def foot_ik(
         (`skeleton.ANKLE_HEIGHT_FRACTION * stature` after `to_world`): every pin's height is
         set to it. None (default, and always in camera space) keeps each pin at its
         interval's mean ankle height.
+    root_first: move the root first (`root_shift`), then bend the legs for the rest;
+    root_vertical_only: that move only along Y; root_smooth_s: its smoothing (seconds);
+    root_blend_s: how long it ramps in and out around a contact (None: `blend_frames`).
     Only the hip and knee local rotations (joints 1, 2 and 4, 5) change, and only on frames
-    with a non-zero pin weight; every other value is returned bit-identical.
+    with a non-zero pin weight, and with root_first the root positions; every other value is
+    returned bit-identical.
     """
     if blend_frames < 0:
         raise ValueError(f"blend_frames must be >= 0, got {blend_frames}")
@@ -263,9 +323,8 @@ def foot_ik(
     if T == 0:
         return motion, empty
 
-    pos = motion.positions()
-    root_rot = Q.to_scipy(rotations[:, 0])
-    masks, pinned, modified, unreachable = [], [], [], []
+    pos_in = pos = motion.positions()
+    masks, pins_per_leg, runs_per_leg = [], [], []
     for foot, (hip_j, knee_j, ankle_j) in enumerate(LEGS):
         raw = np.asarray(motion.contacts[:, foot]) > threshold
         mask = clean_contacts(raw, max_gap_frames, max_blip_frames)
@@ -276,6 +335,30 @@ def foot_ik(
         pins = (csum[ends] - csum[starts]) / (ends - starts)[:, None]
         if ground_y is not None:
             pins[:, 1] = ground_y
+        pins_per_leg.append(pins)
+        runs_per_leg.append((starts, ends))
+
+    changes: dict = {}
+    max_shift_mm = 0.0
+    if root_first:
+        root_blend = blend_frames if root_blend_s is None else max(int(round(root_blend_s * motion.fps)), 0)
+        weights = np.stack([pin_targets(pos[:, leg[2]], *runs, pins, root_blend)[1]
+                            for leg, runs, pins in zip(LEGS, runs_per_leg, pins_per_leg)], axis=1)
+        frame_pins = np.zeros((T, 2, 3))
+        for foot, ((starts, ends), pins) in enumerate(zip(runs_per_leg, pins_per_leg)):
+            for start, end, pin in zip(starts, ends, pins):
+                frame_pins[start:end, foot] = pin
+        shift = root_shift(pos[:, list(S.FEET)], np.stack(masks, axis=1), frame_pins, weights,
+                           motion.fps, smooth_s=root_smooth_s, vertical_only=root_vertical_only)
+        if np.any(shift):
+            changes["root_positions"] = np.asarray(motion.root_positions, dtype=np.float64) + shift
+            pos = pos + shift[:, None]
+            max_shift_mm = float(1000.0 * np.linalg.norm(shift, axis=-1).max())
+
+    root_rot = Q.to_scipy(rotations[:, 0])
+    pinned, modified, unreachable = [], [], []
+    for (hip_j, knee_j, ankle_j), mask, (starts, ends), pins in zip(LEGS, masks, runs_per_leg, pins_per_leg):
+        ankle = pos[:, ankle_j]
         target, weight = pin_targets(ankle, starts, ends, pins, blend_frames)
         frames = np.flatnonzero(weight > 0.0)
         pinned.append(int(mask.sum()))
@@ -303,8 +386,9 @@ def foot_ik(
             same_side = np.sum(quat * rotations[frames, joint], axis=-1, keepdims=True) >= 0
             rotations[frames, joint] = np.where(same_side, quat, -quat)
 
-    out = motion.with_(rotations=rotations)
+    out = motion.with_(rotations=rotations, **changes)
     new_pos = out.positions()
+    pos = pos_in  # the slides and corrections are against the input
     feet = list(S.FEET)
     before = np.concatenate([_slides_mm(pos[:, j], m) for j, m in zip(feet, masks)])
     after = np.concatenate([_slides_mm(new_pos[:, j], m) for j, m in zip(feet, masks)])
@@ -318,5 +402,6 @@ def foot_ik(
         slide_mean_after_mm=float(after.mean()) if after.size else 0.0,
         slide_max_after_mm=float(after.max()) if after.size else 0.0,
         max_correction_mm=float(correction.max()),
+        max_root_shift_mm=max_shift_mm,
     )
     return out, report

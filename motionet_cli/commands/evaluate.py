@@ -51,6 +51,10 @@ WORLD_ROWS = (
     ("foot contact F1 right / left", ("contact_f1_right", "contact_f1_left"), "{:.3f}"),
     ("  contact precision / recall", ("contact_precision", "contact_recall"), "{:.3f}"),
     ("floor error in contact (mm)", "floor_error_mm", "{:.1f}"),
+    ("foot skating in contact (mm/frame)", "foot_slide_mm", "{:.1f}"),
+    ("  mocap's own (mm/frame)", "foot_slide_truth_mm", "{:.1f}"),
+    ("root path error (mm)", "root_error_mm", "{:.0f}"),
+    ("root acceleration error (mm/frame²)", "root_accel_error_mm", "{:.2f}"),
 )
 
 
