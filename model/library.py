@@ -31,7 +31,7 @@ MOCAP_SUFFIXES = (".bvh", ".amc")
 # Sources whose joint positions come from a retargeted rig with wrong proportions
 # (shared/README.md): their rotations are used, their bone lengths are not.
 RETARGETED_SOURCES = ("cmu_bvh_iclone_retargeted", "cmu_bvh_daz_gpmat")
-CACHE_VERSION = "3"  # 2: the structural rig mapper; 3: contacts from the toes too
+CACHE_VERSION = "4"  # 2: the structural rig mapper; 3: contacts from the toes too; 4: held through crouches
 
 
 @dataclass(frozen=True)

@@ -336,7 +336,7 @@ def walking_feet(fps: float, seconds: float = 4.0, ground: float = 0.0):
 @pytest.mark.parametrize("fps", [120.0, 60.0, 30.0])
 def test_contacts_on_synthetic_walk(fps):
     pos, truth = walking_feet(fps, ground=0.9)  # ankle ground level is not 0: estimated from data
-    contacts = F.foot_contacts(pos, fps)
+    contacts = F.foot_contacts(pos, fps, held=False)  # the paper's rule alone
     assert contacts.shape == truth.shape and contacts.dtype == bool
     transitions = np.abs(np.diff(truth.astype(int), axis=0)).sum()
     assert transitions == 15  # 4 s, 2 feet, lift-offs and strikes inside the clip
@@ -350,6 +350,17 @@ def test_contacts_on_synthetic_walk(fps):
     swing_middle = ~truth & (pos[:, list(S.FEET), 1] - 0.9 > 0.02)
     assert swing_middle.sum() > 0.25 * len(pos) and not np.any(contacts[swing_middle])
     assert (contacts & ~truth).sum() <= np.ceil(0.025 * fps) * transitions
+    # Held (the default) adds only frames at the ends of a swing where the ankle is still within
+    # 30 mm, in the floor's plane, of where it stood, and keeps every contact of the bare rule.
+    held = F.foot_contacts(pos, fps)
+    assert np.all(held[contacts]) and not np.any(held[swing_middle])
+    added = held & ~contacts
+    assert added.sum() > 0
+    for k, foot in enumerate(S.FEET):
+        z = pos[:, foot, 2]
+        nearest_stance = np.array([z[np.flatnonzero(contacts[:, k])[np.argmin(np.abs(np.flatnonzero(contacts[:, k]) - t))]]
+                                   for t in np.flatnonzero(added[:, k])])
+        assert np.all(np.abs(z[added[:, k]] - nearest_stance) < F.HELD_RADIUS_M)
 
 
 def test_contact_thresholds_scale_with_fps():
@@ -390,21 +401,75 @@ def test_a_foot_on_its_ball_is_in_contact_only_with_the_toes(fps):
     right, left = S.FEET
     half = T // 2
     pos[half:, right, 1] += 0.040  # right heel raised for the second half, toe stays down
-    assert not F.foot_contacts(pos, fps)[half:, 0].any()
-    with_toes = F.foot_contacts(pos, fps, toes)
+    assert not F.foot_contacts(pos, fps, held=False)[half:, 0].any()
+    with_toes = F.foot_contacts(pos, fps, toes, held=False)
     assert with_toes.all()
     # the left foot lifted whole: ankle and toe 25 mm up is no contact either way
     pos[half:, left, 1] += 0.025
     toes[half:, 1, 1] += 0.025
-    c = F.foot_contacts(pos, fps, toes)
+    c = F.foot_contacts(pos, fps, toes, held=False)
     reach = F.contact_window_frames(fps) // 2 + 1  # the step itself is fast for a few frames
     assert c[:, 0].all() and c[: half - reach, 1].all() and not c[half:, 1].any()
     # the right toe sliding at 0.15 m/s while the heel is up: not planted
     t = np.arange(T) / fps
     toes[:, 0, 2] += 0.15 * np.clip(t - t[half], 0.0, None)
     pos[:, right, 2] += 0.15 * np.clip(t - t[half], 0.0, None)
-    c = F.foot_contacts(pos, fps, toes)
+    c = F.foot_contacts(pos, fps, toes, held=False)
     assert c[: half - reach, 0].all() and not c[half + reach:, 0].any()
+
+
+def _rise(fps: float, seconds: float, start_s: float, speed: float, top: float) -> np.ndarray:
+    """Heights `(T,)` metres: 0 until `start_s`, then rising at `speed` m/s up to `top`."""
+    t = np.arange(int(seconds * fps)) / fps
+    return np.clip((t - start_s) * speed, 0.0, top)
+
+
+@pytest.mark.parametrize("fps", [120.0, 30.0])
+def test_held_contacts_keep_a_crouch_and_let_a_lifted_foot_go(fps):
+    """A crouch raises both heels 60 mm at 0.2 m/s with the mocap toes tilting up (neither
+    20 mm rule holds): both feet stay in contact. A foot lifted 60 mm at the same speed while
+    the other stands, a hop (both feet up at 1 m/s) and a foot sliding 10 cm along the floor
+    are let go."""
+    pos, toes = _standing_with_toes(fps, seconds=3.0)
+    right, left = S.FEET
+    rise = _rise(fps, 3.0, 1.0, 0.2, 0.06)
+    up = rise > 0.02
+    crouch, crouch_toes = pos.copy(), toes.copy()
+    crouch[:, [right, left], 1] += rise[:, None]
+    crouch_toes[..., 1] += 2.0 * rise[:, None]  # the tilted mocap foot: its toe rises faster
+    bare = F.foot_contacts(crouch, fps, crouch_toes, held=False)
+    assert not bare[up].any()
+    assert F.foot_contacts(crouch, fps, crouch_toes).all()
+
+    lifted, lifted_toes = pos.copy(), toes.copy()
+    lifted[:, right, 1] += rise
+    lifted_toes[:, 0, 1] += rise
+    c = F.foot_contacts(lifted, fps, lifted_toes)
+    assert c[:, 1].all() and not c[up, 0].any()  # the raised foot is free once 20 mm above the other
+
+    hop, hop_toes = pos.copy(), toes.copy()
+    jump = _rise(fps, 3.0, 1.0, 1.0, 0.3)
+    hop[:, [right, left], 1] += jump[:, None]
+    hop_toes[..., 1] += jump[:, None]
+    c = F.foot_contacts(hop, fps, hop_toes)
+    assert not c[jump > 0.02].any()
+
+    slide, slide_toes = pos.copy(), toes.copy()
+    t = np.arange(len(pos)) / fps
+    move = np.clip((t - 1.0) * 0.2, 0.0, 0.10)  # 0.2 m/s along the floor, 10 cm in all
+    slide[:, right, 2] += move
+    slide_toes[:, 0, 2] += move
+    slide[:, right, 1] += rise  # and the heel up, so only the carry could keep it
+    c = F.foot_contacts(slide, fps, slide_toes, held=True)
+    moving = (move >= F.HELD_RADIUS_M + 0.005) & (move < 0.10 - 0.01)  # once it stops, the toe rule holds again
+    assert moving.sum() >= 2 and not c[moving, 0].any()
+    # Faster than HELD_SLIDE_SPEED_MPS, the carry ends before the foot is 30 mm away.
+    fast = np.clip((t - 1.0) * 0.5, 0.0, 0.10)
+    slide[:, right, 2] = pos[:, right, 2] + fast
+    slide_toes[:, 0, 2] = toes[:, 0, 2] + fast
+    c = F.foot_contacts(slide, fps, slide_toes)
+    early = (fast > 0.012) & (fast < F.HELD_RADIUS_M)
+    assert early.any() and not c[early, 0].any()
 
 
 def test_toes_must_match_the_positions():

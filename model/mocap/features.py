@@ -58,6 +58,20 @@ CONTACT_HEIGHT_M = 0.02
 CONTACT_SPEED_MPS = 0.001 * 120.0
 CONTACT_WINDOW_S = 5.0 / 120.0
 GROUND_FRACTION = 0.2
+# A planted foot held through a crouch (`held_contacts`): it stays within this distance, in the
+# floor's plane, of where it was planted (friction holds a loaded foot; `postprocess.planted`
+# carries a contact by the same 30 mm), its ankle at most this far above its standing level (a
+# heel raised on the ball of the foot, about a third of the foot's length), and rising slower
+# than this (a foot pushing off for a hop or a step leaves the floor faster); and never more than
+# `CONTACT_HEIGHT_M` above the other ankle (a foot lifted off the floor rises above the one that
+# stands, while in a crouch both heels rise together).
+HELD_RADIUS_M = 0.03
+HELD_RISE_M = 0.10
+HELD_LIFT_SPEED_MPS = 0.5
+# ... and moving slower than this in the floor's plane (averaged over `CONTACT_WINDOW_S`): the
+# paper's 0.12 m/s counts all three axes, so a rising heel breaks it; a foot setting off on its
+# swing accelerates through this within a few frames, before it has travelled 30 mm.
+HELD_SLIDE_SPEED_MPS = 0.3
 
 _EPS = 1e-12
 
@@ -329,7 +343,52 @@ def _still_near(points: np.ndarray, level: float, fps: float) -> np.ndarray:
     return near & (mean_speed < CONTACT_SPEED_MPS)
 
 
-def foot_contacts(positions: np.ndarray, fps: float, toes: np.ndarray | None = None) -> np.ndarray:
+def _held_forward(said: np.ndarray, ok: np.ndarray, ground_xz: np.ndarray, radius_m: float) -> np.ndarray:
+    """`(T,)` bool: frames after a contact run of `said (T,)` that `held_contacts` carries it
+    through: every frame since the run's last one is `ok (T,)` and within `radius_m` of the
+    ankle's floor-plane position `ground_xz (T, 2)` at that last frame."""
+    T = said.shape[0]
+    last = np.maximum.accumulate(np.where(said, np.arange(T), -1))  # latest contact frame so far
+    after = ~said & (last >= 0)
+    near = np.linalg.norm(ground_xz - ground_xz[np.maximum(last, 0)], axis=-1) < radius_m
+    broken = np.cumsum(after & ~(near & ok))  # once a frame fails, the carry is over
+    return after & (broken == broken[np.maximum(last, 0)])
+
+
+def held_contacts(contacts: np.ndarray, ankles: np.ndarray, level: float, fps: float) -> np.ndarray:
+    """Contacts `(T, 2)` bool carried forward and backward through a crouch.
+
+    In a deep squat the heel rises and the mocap foot tilts: the ankle climbs 40-80 mm above its
+    standing level, and on HDM05's rigs the right toe joint swings up with it (it ends above the
+    ankle in 8 % of squat frames), so neither the ankle nor the toe passes the paper's 20 mm
+    rule while the foot has not moved. A contact found by that rule is therefore carried while
+    the ankle `(T, 2, 3)` metres stays within `HELD_RADIUS_M` in the floor's plane of where the
+    contact ended (began), at most `HELD_RISE_M` above `level` (`ground_height`) and
+    `CONTACT_HEIGHT_M` above the other ankle, rises slower than `HELD_LIFT_SPEED_MPS` and moves
+    slower than `HELD_SLIDE_SPEED_MPS` in the floor's plane.
+    """
+    contacts = np.asarray(contacts, dtype=bool)
+    if contacts.shape[0] < 2:
+        return contacts.copy()
+    velocity = np.gradient(ankles, 1.0 / fps, axis=0)  # (T, 2, 3) m/s
+    lift = velocity[..., 1]  # + up
+    slide = uniform_filter1d(np.linalg.norm(velocity[..., [0, 2]], axis=-1), size=contact_window_frames(fps),
+                             axis=0, mode="nearest")
+    heights = ankles[..., 1]
+    low = (heights - level < HELD_RISE_M) & (heights - heights[:, ::-1] < CONTACT_HEIGHT_M)
+    low &= slide < HELD_SLIDE_SPEED_MPS
+    out = contacts.copy()
+    for foot in range(2):
+        xz = ankles[:, foot][:, [0, 2]]
+        ok_fwd = low[:, foot] & (lift[:, foot] < HELD_LIFT_SPEED_MPS)
+        ok_bwd = low[:, foot] & (-lift[:, foot] < HELD_LIFT_SPEED_MPS)  # backwards in time, a landing
+        out[:, foot] |= _held_forward(contacts[:, foot], ok_fwd, xz, HELD_RADIUS_M)
+        out[:, foot] |= _held_forward(contacts[::-1, foot], ok_bwd[::-1], xz[::-1], HELD_RADIUS_M)[::-1]
+    return out
+
+
+def foot_contacts(positions: np.ndarray, fps: float, toes: np.ndarray | None = None,
+                  held: bool = True) -> np.ndarray:
     """Foot contacts `(T, 2)` bool for (right, left) foot from positions `(T, 17, 3)` metres.
 
     The paper's rule, expressed in metres and seconds so it holds at any frame rate: an ankle is in
@@ -344,6 +403,12 @@ def foot_contacts(positions: np.ndarray, fps: float, toes: np.ndarray | None = N
     own ground level (`lowest_level` of both toes' heights): a foot standing on its ball with the
     heel raised, the support foot of a kick or a push-off, is on the floor although its ankle is
     30-50 mm up (issue #18's label review; `bench/RESULTS.md` section 19).
+
+    held (default): a contact found so is then carried while the foot stays where it was planted
+    (`held_contacts`): through a crouch, whose raised heel and tilted mocap foot pass neither
+    20 mm rule, and through the heel-to-toe roll of a stance, which the 0.12 m/s limit rejects
+    although the foot is low and has not moved (`bench/RESULTS.md` section 20). False: the two
+    still-and-near rules alone.
     """
     positions = _check_positions(positions)
     fps = _check_fps(fps)
@@ -351,13 +416,14 @@ def foot_contacts(positions: np.ndarray, fps: float, toes: np.ndarray | None = N
     if T == 0:
         return np.zeros((0, 2), dtype=bool)
     feet = positions[:, list(S.FEET)]  # (T, 2, 3)
-    contacts = _still_near(feet, ground_height(positions), fps)
+    level = ground_height(positions)
+    contacts = _still_near(feet, level, fps)
     if toes is not None:
         toes = np.asarray(toes, dtype=np.float64)
         if toes.shape != (T, 2, 3):
             raise ValueError(f"toes shape {toes.shape}, expected {(T, 2, 3)}")
         contacts |= _still_near(toes, lowest_level(toes[..., 1]), fps)
-    return contacts
+    return held_contacts(contacts, feet, level, fps) if held else contacts
 
 
 # ---------------------------------------------------------------------------------------------
