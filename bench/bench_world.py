@@ -23,7 +23,8 @@ Variants (all with the shipped MotioNet weights and the 2D fit):
   bend (the IK before section 20a); "+root": the root also moves across the floor; "+rooty": only
   its height; "+root~S" / "+rooty~S": the root's shift smoothed over S seconds instead of
   `foot_ik.ROOT_SMOOTH_S`; "+root4" / "+rooty4": the shift ramping over the legs' 4-frame blend
-  instead of `foot_ik.ROOT_BLEND_S`;
+  instead of `foot_ik.ROOT_BLEND_S`; "+raised": pins keep their own height up to 0.10 m above
+  the floor (`foot_ik(keep_raised_m=0.1)`);
 - any variant with "net-contacts" in its name: the contact network (`model.contact_net`,
   `--contacts`) in place of E_Q's contact head, e.g. gravity+net-contacts+contacts.
 
@@ -53,6 +54,8 @@ from model.world_eval import evaluate_world  # noqa: E402
 
 def ik_options(variant: str) -> dict:
     """`foot_ik` keyword arguments that a variant's name asks for (see the module docstring)."""
+    if "+raised" in variant:
+        return {"keep_raised_m": 0.1, **ik_options(variant.replace("+raised", ""))}
     if "+legs" in variant:
         return {"root_first": False}
     if "+root" not in variant:
@@ -77,8 +80,9 @@ def main() -> None:
                          "one beside the shipped weights, none with --weights")
     ap.add_argument("--max-clips", type=int, default=0)
     ap.add_argument("--subjects", nargs="*", default=None, help="only these subjects' clips (e.g. of the training split)")
-    ap.add_argument("--contact-thresholds", default="0.5",
-                    help="comma-separated contact thresholds (`Predictor.contact_threshold`), each variant run at each")
+    ap.add_argument("--contact-thresholds", default="",
+                    help="comma-separated contact thresholds (`Predictor.contact_threshold`), each variant run at each; "
+                         "default: the weights' own")
     ap.add_argument("--every", type=int, default=1, help="take every N-th clip (a spread subset)")
     ap.add_argument("--noisy", action="store_true", help="simulated detector noise instead of clean 2D")
     ap.add_argument("--variants", default="before,gravity,gravity+contacts,oracle")
@@ -94,12 +98,14 @@ def main() -> None:
     lib = MotionLibrary(clips=tuple(clips))
     results = {"cpu": cpu_name(), "clips": len(lib.clips), "frames": lib.num_frames, "clean": not a.noisy, "fit": a.fit,
                "gravity_weights": a.gravity, "contact_weights": a.contacts, "high_view_weights": a.high_view, "variants": {}}
-    runs = [(v, float(t)) for v in a.variants.split(",") for t in a.contact_thresholds.split(",")]
+    thresholds = [float(t) for t in a.contact_thresholds.split(",")] if a.contact_thresholds else [None]
+    runs = [(v, t) for v in a.variants.split(",") for t in thresholds]
     for variant, threshold in runs:
-        name = variant if threshold == 0.5 else f"{variant}@{threshold:g}"
+        name = variant if threshold is None else f"{variant}@{threshold:g}"
         pred = load_predictor(Path(a.weights) if a.weights else None, gravity_weights=None,
                               high_view_weights=a.high_view)
-        pred.contact_threshold = threshold
+        if threshold is not None:
+            pred.contact_threshold = threshold
         pred.refine = common.refine_config(a.fit)
         # The oracle aligns with the true up, but its network is still chosen by the estimate
         # (`model.view_experts`), as a user's would be: so it isolates the pose's own error.

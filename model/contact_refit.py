@@ -2,6 +2,7 @@
 
     python -m model.contact_refit weights/motionet_default.pt --out W.pt [--cameras default]
         [--data ../shared/data/mocap/train] [--cache cache/mocap] [--batches 300] [--seed 0]
+        [--contact-threshold 0.7]
 
 Why: the contact labels changed (issue #18's label review: a foot standing on its ball with the
 heel raised now counts as planted, `model.mocap.features.foot_contacts`), and a network trained
@@ -148,7 +149,7 @@ def refit_contacts(obj: dict, sampler, batches: int = 300, batch_size: int = 16)
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    from .library import SHARED_MOCAP, build_library
+    from .library import CACHE_VERSION, SHARED_MOCAP, build_library
     from .sampler import Sampler
     from .train import TrainConfig, Trainer
 
@@ -160,7 +161,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--cameras", default=None, help="training cameras (default: those the network was trained with)")
     ap.add_argument("--batches", type=int, default=300, help="batches of 16 training windows to fit on")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--contact-threshold", type=float, default=None,
+                    help="the contact probability the refitted network's users should count as planted, stored in the "
+                         "file's metadata (`Predictor.contact_threshold`); default: none stored (0.5)")
     a = ap.parse_args(argv)
+    if a.contact_threshold is not None and not 0.0 < a.contact_threshold < 1.0:
+        raise SystemExit(f"motionet: --contact-threshold must lie strictly between 0 and 1, got {a.contact_threshold}")
     try:
         obj = CK.load_dict(a.weights)
         stored = dict(obj.get("train_config") or {})
@@ -175,9 +181,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     meta = dict(out.get("metadata") or {})
     meta["contacts_refitted"] = {
         "how": "python -m model.contact_refit: E_Q's contact rows only, every other weight unchanged",
-        "labels": "model.mocap.features.foot_contacts with the toes (cache version 3)",
+        "labels": f"model.mocap.features.foot_contacts with the toes, held (cache version {CACHE_VERSION})",
         "cameras": cameras, "batches": a.batches, "seed": a.seed, **{k: round(v, 5) if isinstance(v, float) else v
                                                                     for k, v in vars(report).items()}}
+    if a.contact_threshold is not None:
+        meta["contact_threshold"] = a.contact_threshold
     CK.save_atomic({**out, "metadata": meta}, a.out)
     print(f"wrote {a.out}: contact rows refitted on {report.frames} frames ({cameras} cameras)")
     print("  held-out BCE %.4f -> %.4f, F1 %.3f -> %.3f, predicted in contact %.3f -> %.3f (labels %.3f)" % (

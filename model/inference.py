@@ -139,7 +139,10 @@ class Predictor:
         self.contact_net = contact_net
         # The probability that counts as a contact; every later step reads p > 0.5, so the
         # probabilities are shifted in logit space to put this value at 0.5 (0.5: as trained).
-        self.contact_threshold = DEFAULT_CONTACT_THRESHOLD
+        # A weights file may name its own (`metadata["contact_threshold"]`): the shipped ones,
+        # whose contact outputs were refitted to today's labels, pin only what they claim at
+        # 0.7, which kept the pose that foot IK changes (bench/RESULTS.md section 20d).
+        self.contact_threshold = float((metadata or {}).get("contact_threshold", DEFAULT_CONTACT_THRESHOLD))
         # Run MotioNet in a virtual camera that looks at the performer (the gravity network
         # always does). Off by default: on the validation subjects with the widened cameras it
         # measured no gain in torso lean (19.4 against 19.2 degrees) and 2 mm more P-MPJPE

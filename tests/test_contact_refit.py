@@ -75,3 +75,22 @@ def test_command_writes_a_loadable_file_with_its_provenance(tmp_path, monkeypatc
     CK.network_from_dict(obj)
     meta = obj["metadata"]["contacts_refitted"]
     assert meta["cameras"] == "default" and meta["batches"] == 4 and meta["frames"] > 0
+    assert "contact_threshold" not in obj["metadata"]  # none asked for: the predictor keeps 0.5
+
+
+def test_a_stored_contact_threshold_reaches_the_predictor(tmp_path, monkeypatch):
+    """--contact-threshold T is written into the file's metadata, and `load_predictor` then
+    counts p > T as planted (`Predictor.contact_threshold`); a bad T is refused with one line."""
+    import pytest
+
+    import model.library as L
+    from model.inference import DEFAULT_CONTACT_THRESHOLD, load_predictor
+
+    monkeypatch.setattr(L, "build_library", lambda roots, cache_dir=None: walking_library(3, 240, seed=1))
+    src, dst = _weights(tmp_path), tmp_path / "refit.pt"
+    main([str(src), "--out", str(dst), "--batches", "2", "--contact-threshold", "0.7"])
+    assert CK.load_dict(dst)["metadata"]["contact_threshold"] == 0.7
+    assert load_predictor(dst, high_view_weights="none").contact_threshold == 0.7
+    assert load_predictor(src, high_view_weights="none").contact_threshold == DEFAULT_CONTACT_THRESHOLD == 0.5
+    with pytest.raises(SystemExit, match="strictly between 0 and 1"):
+        main([str(src), "--out", str(dst), "--contact-threshold", "1.5"])

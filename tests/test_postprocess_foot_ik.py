@@ -332,3 +332,14 @@ def test_root_first_without_contacts_changes_nothing():
     assert np.array_equal(out.root_positions, motion.root_positions)
     assert np.array_equal(out.rotations, motion.rotations)
     assert report.max_root_shift_mm == 0.0
+
+
+@pytest.mark.parametrize("below_mm, want_mm", [(50.0, 50.0), (120.0, 100.0), (-20.0, 0.0)])
+def test_keep_raised_pins_keep_their_height_within_limits(below_mm, want_mm):
+    """keep_raised_m=0.1: a planted ankle 50 mm above the floor stays there, one 120 mm up comes
+    down to 100 mm, one 20 mm below comes up to the floor (legs-only IK, so only the pin moves)."""
+    motion = drifting_stance().with_(root_positions=np.tile([0.0, 0.9, 0.0], (60, 1)))
+    ankle_y = motion.positions()[25, R_ANKLE, 1]
+    ground = ankle_y - below_mm / 1000.0
+    out, _ = foot_ik(motion, ground_y=ground, keep_raised_m=0.1)
+    np.testing.assert_allclose(out.positions()[20:40, R_ANKLE, 1], ground + want_mm / 1000.0, atol=1e-6)

@@ -119,16 +119,19 @@ SQUAT = "data/mocap/val/hdm05_amc/tr/HDM_tr_squat1Reps_052_120.amc"
 def test_a_squat_from_above_keeps_its_feet_on_the_floor(shared_dir, predictor, pitch):
     """A validation squat (both feet planted throughout) seen from a camera looking down 45 or
     65 degrees (camera seed 2 of `_batch`, one where the network's depth error lifts the feet:
-    floor error 34 and 103 mm without the slide, measured once): sliding the body along the
-    camera's rays (`postprocess.planted`) keeps the planted feet within the issue's 3 cm, at
-    least halves the floor error, and does not make the pose worse."""
+    floor error 34 and 103 mm without the slide with the contact outputs and foot IK of before
+    2026-12-24 20:00, measured once): sliding the body along the camera's rays
+    (`postprocess.planted`) keeps the planted feet within the issue's 3 cm and does not make the
+    pose worse. The refitted contact outputs now hold the squat's feet, and foot IK lowers the
+    body onto them, so without the slide the feet are on the floor too (7.0 and 6.1 mm, measured
+    once); the slide must not lift them off it again."""
     clip = build_library([shared_dir / SQUAT]).clips[0]
     assert clip.contacts.mean() > 0.8  # planted almost throughout
     batch = _batch(clip, pitch=pitch, roll=0.0, seed=2)
     with_slide = combine([clip_world_metrics(batch, predictor)])
     without = combine([clip_world_metrics(batch, predictor, keep_planted=False)])
-    assert with_slide.floor_error_mm < 30.0
-    assert with_slide.floor_error_mm < 0.5 * without.floor_error_mm
+    assert with_slide.floor_error_mm < 30.0 and without.floor_error_mm < 30.0
+    assert with_slide.floor_error_mm <= without.floor_error_mm
     assert with_slide.pmpjpe_mm < without.pmpjpe_mm + 1.0
 
 

@@ -298,6 +298,7 @@ def foot_ik(
     root_vertical_only: bool = False,
     root_smooth_s: float = ROOT_SMOOTH_S,
     root_blend_s: float | None = ROOT_BLEND_S,
+    keep_raised_m: float | None = None,
 ) -> tuple[Motion, FootIKReport]:
     """Pin the ankles during predicted contact and re-solve the legs; see the module docstring.
 
@@ -310,6 +311,9 @@ def foot_ik(
     root_first: move the root first (`root_shift`), then bend the legs for the rest;
     root_vertical_only: that move only along Y; root_smooth_s: its smoothing (seconds);
     root_blend_s: how long it ramps in and out around a contact (None: `blend_frames`).
+    keep_raised_m: with ground_y, a pin keeps its interval's mean height when that lies up to
+        this far above ground_y (a heel raised on the ball of the foot); below the floor it
+        comes up to ground_y. None: every pin at ground_y.
     Only the hip and knee local rotations (joints 1, 2 and 4, 5) change, and only on frames
     with a non-zero pin weight, and with root_first the root positions; every other value is
     returned bit-identical.
@@ -334,7 +338,7 @@ def foot_ik(
         csum = np.concatenate([np.zeros((1, 3)), np.cumsum(ankle, axis=0)])
         pins = (csum[ends] - csum[starts]) / (ends - starts)[:, None]
         if ground_y is not None:
-            pins[:, 1] = ground_y
+            pins[:, 1] = ground_y if keep_raised_m is None else np.clip(pins[:, 1], ground_y, ground_y + keep_raised_m)
         pins_per_leg.append(pins)
         runs_per_leg.append((starts, ends))
 
