@@ -314,6 +314,8 @@ def test_root_first_moves_the_body_and_keeps_the_legs():
     assert np.abs(body.root_positions[22:38] - mid_root).max() < 2e-3
     assert report.max_root_shift_mm == pytest.approx(
         1000 * np.linalg.norm(body.root_positions - motion.root_positions, axis=-1).max())
+    assert f"body moved up to {report.max_root_shift_mm:.0f} mm" in report.summary()
+    assert "body moved" not in foot_ik(motion)[1].summary()
     # The shift ramps in over ROOT_BLEND_S (12 frames) before the contact and out after it,
     # monotonically; farther away nothing moves. Bone lengths are kept.
     shift = body.root_positions - motion.root_positions

@@ -73,6 +73,7 @@ class FootIKReport:
             f"slide {self.slide_mean_before_mm:.1f} -> {self.slide_mean_after_mm:.1f} mm/frame "
             f"(max {self.slide_max_before_mm:.1f} -> {self.slide_max_after_mm:.1f}), "
             f"max correction {self.max_correction_mm:.1f} mm"
+            + (f", body moved up to {self.max_root_shift_mm:.0f} mm onto the pins" if self.max_root_shift_mm > 0 else "")
         )
 
 
