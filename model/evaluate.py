@@ -17,8 +17,9 @@ Metrics (frame-weighted over clips):
   30 fps; Kanazawa et al. 2019): jitter that a per-frame error does not show.
 
 With `world=True` the report also has the world-frame metrics of `model.world_eval` (torso
-lean, gravity-aligned MPJPE, camera pitch/roll, contact F1 and floor error after the whole
-`motionet video` path), on the widened cameras.
+lean, gravity-aligned MPJPE, camera pitch/roll, contact F1, floor error, foot skating and the
+root's path and acceleration errors after the whole `motionet video` path), on the widened
+cameras.
 """
 
 from __future__ import annotations

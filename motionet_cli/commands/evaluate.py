@@ -115,7 +115,7 @@ def register(app: typer.Typer) -> None:
         seed: Annotated[int, typer.Option(help="Seed of the fixed cameras and noise.")] = 2020,
         fps: Annotated[float | None, typer.Option(help="Frame rate of AMC files when no manifest.csv gives it.", show_default=False)] = None,
         cache: Annotated[Path | None, typer.Option(metavar="DIR", help="Cache of parsed clips.", show_default=False)] = None,
-        world: Annotated[bool, typer.Option("--world/--no-world", help="Also the world-frame metrics (torso lean, gravity-aligned MPJPE, camera pitch/roll, contact F1, floor) through the whole video path on widened cameras; about doubles the time.")] = True,
+        world: Annotated[bool, typer.Option("--world/--no-world", help="Also the world-frame metrics (torso lean, gravity-aligned MPJPE, camera pitch/roll, contact F1, floor, foot skating, the root's path and jitter) through the whole video path on widened cameras; about doubles the time.")] = True,
         joint_map: JointMapOpt = None,
         strict: StrictOpt = False,
         per_clip: Annotated[bool, typer.Option("--per-clip", help="Also list every clip's P-MPJPE (worst first).")] = False,
