@@ -58,19 +58,20 @@ CONTACT_HEIGHT_M = 0.02
 CONTACT_SPEED_MPS = 0.001 * 120.0
 CONTACT_WINDOW_S = 5.0 / 120.0
 GROUND_FRACTION = 0.2
-# A planted foot held through a crouch (`held_contacts`): it stays within this distance, in the
-# floor's plane, of where it was planted (friction holds a loaded foot; `postprocess.planted`
-# carries a contact by the same 30 mm), its ankle at most this far above its standing level (a
-# heel raised on the ball of the foot, about a third of the foot's length), and rising slower
-# than this (a foot pushing off for a hop or a step leaves the floor faster); and never more than
-# `CONTACT_HEIGHT_M` above the other ankle (a foot lifted off the floor rises above the one that
-# stands, while in a crouch both heels rise together).
+# A planted foot held through a crouch (`held_contacts`) stays where it was planted, and its
+# ankle stays low:
+# - within HELD_RADIUS_M of that place in the floor's plane (friction holds a loaded foot;
+#   `postprocess.planted` carries a contact by the same 30 mm);
+# - at most HELD_RISE_M above its standing level (a heel raised on the ball of the foot, about a
+#   third of the foot's length) and at most `CONTACT_HEIGHT_M` above the other ankle (a foot
+#   lifted off the floor rises above the one that stands; in a crouch both heels rise together);
+# - rising slower than HELD_LIFT_SPEED_MPS (a foot pushing off for a hop or a step leaves faster);
+# - sliding slower than HELD_SLIDE_SPEED_MPS in the floor's plane, averaged over
+#   `CONTACT_WINDOW_S` (the paper's 0.12 m/s counts all three axes, so a rising heel breaks it; a
+#   foot setting off on its swing passes 0.3 m/s within a few frames, before it has gone 30 mm).
 HELD_RADIUS_M = 0.03
 HELD_RISE_M = 0.10
 HELD_LIFT_SPEED_MPS = 0.5
-# ... and moving slower than this in the floor's plane (averaged over `CONTACT_WINDOW_S`): the
-# paper's 0.12 m/s counts all three axes, so a rising heel breaks it; a foot setting off on its
-# swing accelerates through this within a few frames, before it has travelled 30 mm.
 HELD_SLIDE_SPEED_MPS = 0.3
 
 _EPS = 1e-12

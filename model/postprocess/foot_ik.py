@@ -10,11 +10,12 @@ pops. The hip and knee local rotations are then rewritten so that FK puts the an
 target; bone lengths are untouched because FK only rotates bone offsets.
 
 With `root_first`, the body is moved before the legs are bent: each frame's root takes the
-pin-weighted mean of the planted ankles' offsets from their pins, smoothed over `ROOT_SMOOTH_S`
-and held at the contact's edge in the blends (`root_shift`), and the legs then solve only what is left (two feet that disagree, and
-the smoothing's remainder). A planted foot that drifts because the whole figure is misplaced,
-the usual case for a root placed from one camera's depth, is then fixed where the error lies,
-and the leg keeps the pose the network gave it.
+pin-weighted mean of the planted ankles' offsets from their pins, smoothed over `ROOT_SMOOTH_S`,
+held at the contact's edge in the blends and ramped over `ROOT_BLEND_S` (`root_shift`), and the
+legs then solve only what is left (two feet that disagree, and the smoothing's remainder). A
+planted foot that drifts because the whole figure is misplaced, the usual case for a root placed
+from one camera's depth, is then fixed where the error lies, and the leg keeps the pose the
+network gave it.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
+from scipy.ndimage import distance_transform_edt, gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
 from .. import quaternion as Q
@@ -262,8 +263,6 @@ def root_shift(ankles: np.ndarray, pinned: np.ndarray, pins: np.ndarray, weights
     planted foot moves the body onto its pin by its own weight, two by the mean of their offsets,
     and a frame with no pin weight is not moved at all. vertical_only: only Y moves.
     """
-    from scipy.ndimage import distance_transform_edt
-
     w = np.asarray(weights, dtype=np.float64)
     inside = np.asarray(pinned, dtype=bool)
     offsets = np.where(inside[..., None], np.asarray(pins, dtype=np.float64) - np.asarray(ankles, dtype=np.float64), 0.0)
