@@ -177,6 +177,22 @@ def test_property_transforms_do_not_change_the_mapped_joints(tmp_path, case):
     assert mapped.mapping.metres_per_unit == pytest.approx(changes["unit"])
 
 
+def test_a_decoy_on_each_side_is_told_from_the_limbs(tmp_path):
+    """A case the property test above once drew: on the Unreal rig with eight face bones, one
+    long decoy hung on the left forearm's twist bone and one on the right calf's. Each outweighs
+    the real limb in its chain, so no two chains agreed and no leg length was known yet to tell
+    decoys by (the rig was refused as "no pair of leg chains"); taking the longest leaves for
+    decoys first finds the limbs."""
+    conv = CONVENTIONS["unreal"]
+    rows = list(conv.rows)
+    for k, (parent, base) in enumerate((("lowerarm_twist_01_l", "l_elbow"), ("calf_twist_01_r", "r_knee"))):
+        rows += [(f"decoy{k}", parent, Off(base, 0.0, 0.0, 1.0)), ("", f"decoy{k}", Off(base, 0.0, 0.0, 1.0))]
+    rows += [(f"face{k}", "head", Off("skull", 0.01 * (k % 5 - 2), 0.01 * (k % 4), 0.09)) for k in range(8)]
+    mapped = map_rig(read_bvh(_write(tmp_path, "decoys.bvh", write_rig(conv, MOTION, rows=tuple(rows)))))
+    _check(mapped, TRUTH, conv.scale)
+    assert {mapped.mapping.source(j).rig for j in ("right_knee", "left_elbow")} == {"calf_r", "lowerarm_l"}
+
+
 def test_dropping_the_head_end_site_estimates_the_head_within_2_cm(tmp_path):
     conv = CONVENTIONS["cmu_bvh"]
     rows = tuple(r for r in conv.rows if r[2] != "head_top")

@@ -427,6 +427,8 @@ def _limbs(graph: _Graph) -> tuple[tuple[_Limb, _Limb], tuple[_Limb, _Limb], flo
     # the length no longer changes.
     for _ in range(4):
         pairs = _mirror_pairs(graph)
+        if not pairs and np.isinf(graph.decoy_length):
+            pairs = _pairs_without_longest_leaves(graph)
         if not pairs:
             raise NotHumanoid("not a humanoid rig: no pair of leg chains (two mirror chains of two long "
                               f"bones each) among its {len(graph.parents)} joints", path)
@@ -455,6 +457,24 @@ def _limbs(graph: _Graph) -> tuple[tuple[_Limb, _Limb], tuple[_Limb, _Limb], flo
 def _pair_kind(graph: _Graph, a: list[int], b: list[int]) -> str | None:
     names = graph.clip.joint_names
     return limb_kind([names[j] for j in a[1:] + b[1:]])
+
+
+def _pairs_without_longest_leaves(graph: _Graph, most: int = 3) -> list[tuple[float, list[int], list[int]]]:
+    """Mirror pairs once the longest leaf bones are taken for decoys, one more at a time (up to
+    `most`), when none are found with every leaf: a decoy hung on each side (on a forearm's twist
+    bone and on the other side's calf twist, say) outweighs the real limb in `_Graph.chain` and
+    leaves no two chains that agree, so there is no leg length yet to tell decoys by. The
+    decoy length is left where the first pair appears (`_limbs` then sets it from the legs);
+    with no pair at all it is restored to infinity."""
+    leaves = sorted({float(graph.lengths[j]) for j, kids in graph.kids.items()
+                     if not kids and graph.parents[j] >= 0}, reverse=True)
+    for length in leaves[:most]:
+        graph.set_decoy_length(length * (1.0 - 1e-9))
+        pairs = _mirror_pairs(graph)
+        if pairs:
+            return pairs
+    graph.set_decoy_length(np.inf)
+    return []
 
 
 def _pick_legs(graph: _Graph, pairs: list) -> tuple[float, list[int], list[int]]:
