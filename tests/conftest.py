@@ -3,12 +3,23 @@ cleanly when it is absent; everything else makes its own small data."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 import torch
+from hypothesis import settings
 
 torch.set_num_threads(1)  # CI has 2 cores; keep runs predictable
+
+# Property tests draw the same examples on every run ("repeatable", the default), so a red CI
+# reproduces on any machine and a pass is not luck of the draw: a random draw once failed CI on
+# a case no earlier run had met (now `test_rig_mapper.test_a_decoy_on_each_side_is_told_from_the_limbs`).
+# `HYPOTHESIS_PROFILE=explore` draws new examples each run, to hunt for more such cases; turn
+# what it finds into fixed tests.
+settings.register_profile("repeatable", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
