@@ -30,7 +30,8 @@ EPILOG = """\
       several formats at once, skeleton scaled to the performer
 
   [green]motionet keypoints openpose_json/ -o walk.bvh --fps 30[/]
-      start from OpenPose JSON keypoints instead of a video
+      start from OpenPose JSON keypoints instead of a video (a folder of JSON
+      files as the first argument is short for [bold]motionet keypoints[/])
 
   [green]motionet video --help[/]
       all options of one command
@@ -86,10 +87,12 @@ def command_names() -> set[str]:
 
 
 def rewrite_argv(argv: Sequence[str], commands: set[str] | None = None) -> list[str]:
-    """`[--quiet] clip.mp4 -o x.bvh` -> `[--quiet] video clip.mp4 -o x.bvh`.
+    """`[--quiet] clip.mp4 -o x.bvh` -> `[--quiet] video clip.mp4 -o x.bvh`, and
+    `openpose_json/ --fps 30 -o x.bvh` -> `keypoints openpose_json/ --fps 30 -o x.bvh`.
 
     Applies when the first argument after the global flags is not a subcommand and is an
-    existing file or has a video suffix; everything else is left for typer to parse.
+    existing file or has a video suffix (video), or an existing folder holding JSON files
+    (keypoints); everything else is left for typer to parse.
     """
     argv = list(argv)
     commands = command_names() if commands is None else commands
@@ -104,6 +107,8 @@ def rewrite_argv(argv: Sequence[str], commands: set[str] | None = None) -> list[
     path = Path(first)
     if path.suffix.lower() in VIDEO_SUFFIXES or path.is_file():
         return argv[:i] + ["video"] + argv[i:]
+    if path.is_dir() and next(path.glob("*.json"), None) is not None:
+        return argv[:i] + ["keypoints"] + argv[i:]
     return argv
 
 

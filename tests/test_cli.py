@@ -111,7 +111,15 @@ def test_rewrite_argv(tmp_path):
     assert rewrite_argv(["clip.MP4", "-o", "a.bvh"], commands) == ["video", "clip.MP4", "-o", "a.bvh"]
     assert rewrite_argv(["-q", "--debug", "c.webm"], commands) == ["-q", "--debug", "video", "c.webm"]
     assert rewrite_argv([str(plain), "-o", "a.bvh"], commands) == ["video", str(plain), "-o", "a.bvh"]
-    for unchanged in (["video", "c.mp4"], ["keypoints", "d/"], ["train"], ["--help"], ["nothing-here"], []):
+    json_dir = tmp_path / "openpose"  # a folder of OpenPose frames: the keypoints command
+    json_dir.mkdir()
+    (json_dir / "clip_000000000000_keypoints.json").write_text("{}")
+    assert rewrite_argv(["-q", str(json_dir), "--fps", "30"], commands) == ["-q", "keypoints", str(json_dir), "--fps", "30"]
+    empty_dir = tmp_path / "empty"  # a folder without JSON files is left for typer to refuse
+    empty_dir.mkdir()
+    (empty_dir / "notes.txt").write_text("x")
+    for unchanged in (["video", "c.mp4"], ["keypoints", "d/"], ["train"], ["--help"], ["nothing-here"], [],
+                      [str(empty_dir)]):
         assert rewrite_argv(unchanged, commands) == unchanged
 
 
