@@ -187,7 +187,9 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
                        motion_contacts: bool = True, keep_planted: bool = True, view_contacts: bool = False,
                        ik_options: dict | None = None) -> dict:
     """One clip's raw world-frame errors (see the module docstring). oracle_gravity: align with
-    the true world up instead of the estimate (an upper bound that isolates the pose's share)."""
+    the true world up instead of the estimate (an upper bound that isolates the pose's share).
+    Also the ankles' heights above the floor, `feet_y` (output, scaled to the true stature) and
+    `true_feet_y`, `(T, 2)` metres (right, left), for tests of what the feet do."""
     from .postprocess import world as W
     from .postprocess.feet import plant_feet
 
@@ -241,6 +243,7 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
         "up": up_err, "pitch": pitch_err, "roll": roll_err, "said": said, "truth": truth,
         "floor": floor_err, "slide": slide, "slide_truth": slide_truth, "root": root_err,
         "root_accel": root_accel, "method": align.ground_method, "camera_pitch": float(tp),
+        "feet_y": pred[:, _FEET, 1] * ratio, "true_feet_y": true_world[:, _FEET, 1],
         "network": getattr(predictor, "last_network", ""),
     }
 
