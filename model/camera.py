@@ -154,6 +154,13 @@ def pitch_roll_deg(up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return pitch, roll
 
 
+def up_from_pitch_roll(pitch_deg: float, roll_deg: float) -> np.ndarray:
+    """World up `(3,)` in the camera frame of a camera at `pitch_deg` (> 0 looking down) and
+    `roll_deg`: the inverse of `pitch_roll_deg`, (-cos p sin r, cos p cos r, sin p)."""
+    p, r = np.radians(float(pitch_deg)), np.radians(float(roll_deg))
+    return np.array([-np.cos(p) * np.sin(r), np.cos(p) * np.cos(r), np.sin(p)]) + 0.0  # + 0.0: no "-0.0"
+
+
 def project(points: torch.Tensor, min_depth: float = 1e-3) -> tuple[torch.Tensor, torch.Tensor]:
     """Normalised image coordinates `(..., 2)` and depth `(...)` of camera-frame points `(..., 3)`."""
     depth = (-points[..., 2]).clamp_min(min_depth)

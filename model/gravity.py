@@ -26,6 +26,7 @@ import torch
 from torch import nn
 
 from . import camera as C
+from .camera_tilt import CameraTilt
 from .preprocess import mirror_up, with_mirror_image
 from .view_net import ViewNet, ViewNetConfig, load_view_net, save_view_net
 
@@ -46,12 +47,14 @@ class GravityEstimate:
     spread_deg: the frame-weighted RMS angle between the per-frame estimates and the pooled
         one: a large spread means the frames disagree (a moving camera, or poses the network
         cannot read), so the estimate deserves less trust.
+    given: the angles the user gave instead (`with_known_tilt`), () when all were estimated.
     """
 
     up: np.ndarray
     pitch_deg: float
     roll_deg: float
     spread_deg: float
+    given: tuple[str, ...] = ()  # which of "pitch", "roll" the user gave (`with_known_tilt`)
 
     @staticmethod
     def from_up(up: np.ndarray, spread_deg: float = 0.0) -> "GravityEstimate":
@@ -63,7 +66,22 @@ class GravityEstimate:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["up"] = [float(x) for x in self.up]
+        d["given"] = list(self.given)
         return d
+
+
+def with_known_tilt(estimate: GravityEstimate | None, tilt: CameraTilt) -> GravityEstimate | None:
+    """World up from the angles the user gave, each missing one taken from `estimate` (or 0 when
+    there is none): what the user knows replaces the network's guess, angle by angle. With
+    nothing given, `estimate` unchanged. `given` records which angles came from the user, and
+    `spread_deg` is 0 when both did (nothing was estimated)."""
+    if not tilt.given:
+        return estimate
+    pitch = tilt.pitch_deg if tilt.pitch_deg is not None else (estimate.pitch_deg if estimate else 0.0)
+    roll = tilt.roll_deg if tilt.roll_deg is not None else (estimate.roll_deg if estimate else 0.0)
+    spread = 0.0 if len(tilt.given) == 2 or estimate is None else estimate.spread_deg
+    up = C.up_from_pitch_roll(pitch, roll)
+    return GravityEstimate(up=up, pitch_deg=float(pitch), roll_deg=float(roll), spread_deg=float(spread), given=tilt.given)
 
 
 class GravityNet(ViewNet):

@@ -32,7 +32,9 @@ from . import checkpoint as CK
 from . import skeleton as S
 from .errors import InputError
 from .contact_net import DEFAULT_CONTACT_WEIGHTS, ContactNet, estimate_contacts, load_contacts
-from .gravity import DEFAULT_GRAVITY_WEIGHTS, GravityEstimate, GravityNet, estimate_gravity, load_gravity
+from .camera_tilt import CameraTilt
+from .gravity import (DEFAULT_GRAVITY_WEIGHTS, GravityEstimate, GravityNet, estimate_gravity, load_gravity,
+                      with_known_tilt)
 from .preprocess import mirror_up, with_mirror_image
 from .keypoints import Keypoints2D
 from .kinematics import expand_rotations
@@ -297,14 +299,18 @@ class Predictor:
                 torch.sigmoid(torch.cat(logits, dim=1)).numpy().astype(np.float64))
 
     def predict(self, kp: Keypoints2D, focal_px: float | None = None, height_m: float = DEFAULT_HEIGHT_M,
-                progress: Callable[[int, int], None] | None = None, estimate_up: bool = True) -> Motion:
+                progress: Callable[[int, int], None] | None = None, estimate_up: bool = True,
+                camera_tilt: CameraTilt | None = None) -> Motion:
         """Camera-frame Motion (X right, Y up, Z toward the viewer; metres, stature `height_m`)
         at the keypoints' frame rate, one frame per input frame.
 
         With `rectify` the network runs in a virtual camera turned to look straight at the
         performer (`camera.rectify_to_subject`) and the result is turned back into the real
         camera; `last_gravity` is the clip's world up when a gravity network is loaded and
-        `estimate_up` is on (off for output that stays in camera space, which has no use for it)."""
+        `estimate_up` is on (off for output that stays in camera space, which has no use for it).
+        camera_tilt: the camera's pitch and roll where the user knows them; they replace the
+        estimate's (`gravity.with_known_tilt`), for world up and for the choice of network, and
+        with both known the gravity network is not run."""
         if kp.num_frames == 0:
             raise InputError("no frames to process", kp.source or None)
         pts = np.asarray(kp.points, dtype=np.float64)
@@ -339,8 +345,11 @@ class Predictor:
         present_m = resample_positions((conf > 0).astype(np.float64), kp.fps, MODEL_FPS) > 0.999
         conf_m = conf_m * present_m
         uv_m = uv_m * present_m[..., None]
+        tilt = camera_tilt or CameraTilt()
         self.last_gravity = (estimate_gravity(self.gravity, uv_m, conf_m)
-                             if self.gravity is not None and estimate_up else None)
+                             if self.gravity is not None and estimate_up and len(tilt.given) < 2 else None)
+        if estimate_up:
+            self.last_gravity = with_known_tilt(self.last_gravity, tilt)
         view_contacts = None if self.contact_net is None else estimate_contacts(self.contact_net, uv_m, conf_m)
         uv_m, turn = C.rectify_to_subject(uv_m, conf_m) if self.rectify else (uv_m, np.eye(3))
         if self.level_roll and self.last_gravity is not None:

@@ -185,9 +185,12 @@ def _keypoints(batch: Batch) -> tuple[Keypoints2D, float]:
 
 def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gravity: bool = False,
                        motion_contacts: bool = True, keep_planted: bool = True, view_contacts: bool = False,
-                       ik_options: dict | None = None) -> dict:
+                       ik_options: dict | None = None, given_tilt: bool = False) -> dict:
     """One clip's raw world-frame errors (see the module docstring). oracle_gravity: align with
     the true world up instead of the estimate (an upper bound that isolates the pose's share).
+    given_tilt: hand the predictor the true camera pitch and roll (`--camera-pitch`,
+    `--camera-roll`: what a user who knows the camera's tilt gets; the network is then chosen
+    by the true pitch too).
     Also the ankles' heights above the floor, `feet_y` (output, scaled to the true stature) and
     `true_feet_y`, `(T, 2)` metres (right, left), for tests of what the feet do."""
     from .postprocess import world as W
@@ -197,7 +200,13 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
     mm = float(batch.metres_per_unit[0])
     true_bones = batch.bones[0].numpy().astype(np.float64) * mm
     kp, focal = _keypoints(batch)
-    motion = predictor.predict(kp, focal_px=focal, height_m=S.stature(true_bones))
+    tilt = {}
+    if given_tilt:
+        from .camera_tilt import CameraTilt
+
+        pitch, roll = C.pitch_roll_deg(batch.up[0].numpy().astype(np.float64))
+        tilt = {"camera_tilt": CameraTilt(float(pitch), float(roll))}
+    motion = predictor.predict(kp, focal_px=focal, height_m=S.stature(true_bones), **tilt)
     gravity = getattr(predictor, "last_gravity", None)
     if oracle_gravity:
         from .gravity import GravityEstimate
@@ -317,17 +326,17 @@ def evaluate_world(library: MotionLibrary, predictor, clean: bool = True, seed: 
                    oracle_gravity: bool = False, motion_contacts: bool = True, keep_planted: bool = True,
                    view_contacts: bool = False, ik_options: dict | None = None,
                    progress: Callable[[int, int], None] | None = None,
-                   per_clip: list[dict] | None = None) -> WorldMetrics:
+                   per_clip: list[dict] | None = None, given_tilt: bool = False) -> WorldMetrics:
     """World-frame metrics of `predictor` over every clip of `library`, each seen by one seeded
     camera of `cameras` (the same cameras for every predictor and run). per_clip: a list that
     receives each clip's `clip_summary`, to see which clips carry the error. ik_options: keyword
-    arguments for `postprocess.foot_ik.foot_ik`."""
+    arguments for `postprocess.foot_ik.foot_ik`. given_tilt: see `clip_world_metrics`."""
     cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0, camera=cameras)
     sampler = Sampler(library, cfg, seed=seed)
     parts = []
     for i, clip in enumerate(library.clips):
         parts.append(clip_world_metrics(sampler.sample_clip(clip, clean=clean), predictor, foot_ik, oracle_gravity,
-                                        motion_contacts, keep_planted, view_contacts, ik_options))
+                                        motion_contacts, keep_planted, view_contacts, ik_options, given_tilt))
         if per_clip is not None:
             per_clip.append(clip_summary(clip.name, parts[-1]))
         if progress:

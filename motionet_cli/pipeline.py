@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
 from detectors import stride as ST
+from model.camera_tilt import CameraTilt
 from model.keypoints import Keypoints2D
 from model import skeleton as S
 from model.motion_edit import EditReport, ExportEdits, check_edits
@@ -58,6 +59,7 @@ class Predictor(Protocol):
         height_m: float = ...,
         progress: Callable[[int, int], None] | None = None,
         estimate_up: bool = True,
+        camera_tilt: CameraTilt | None = None,
     ) -> Motion: ...
 
 VIDEO_SUFFIXES: tuple[str, ...] = (".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v")
@@ -77,6 +79,8 @@ class PipelineOptions:
     units: BVH length unit, "cm" or "m" (GLB/NPZ are always metres).
     edits: trim, resampling, in place and T-pose frame, applied to every output
         (`model.motion_edit`).
+    camera_tilt: the camera's pitch and roll where the user knows them (`--camera-pitch`,
+        `--camera-roll`); they replace the gravity estimate's.
     """
 
     height_m: float | None = None
@@ -85,6 +89,7 @@ class PipelineOptions:
     foot_ik: bool = True
     camera_space: bool = False
     edits: ExportEdits = ExportEdits()
+    camera_tilt: CameraTilt = CameraTilt()
 
 
 @dataclass(frozen=True)
@@ -256,7 +261,8 @@ def estimate_motions(
     for kp in kps:
         focal_px, focal_default = resolve_focal(options.focal_px, kp.image_size)
         t0 = time.perf_counter()
-        motion, rescaled = _lift(kp, predictor, height_m, focal_px, reporter, estimate_up=not options.camera_space)
+        motion, rescaled = _lift(kp, predictor, height_m, focal_px, reporter, estimate_up=not options.camera_space,
+                                 camera_tilt=options.camera_tilt)
         gravity = getattr(predictor, "last_gravity", None)  # this person's, read before the next lift
         network = getattr(predictor, "last_network", "")
         lifted.append((motion, rescaled, focal_px, focal_default, _reprojection(predictor), network, gravity,
@@ -269,7 +275,11 @@ def estimate_motions(
     if options.camera_space:
         placed, alignment = [world.camera_space(m)[0] for m in motions], world.camera_space(motions[0])[1]
     else:
-        gravity = world.pool_gravity([g for *_, g, _ in lifted], [m.num_frames for m in motions])
+        from model.gravity import with_known_tilt
+
+        # The user's angles hold for the camera everyone shares, so they are applied after pooling.
+        gravity = with_known_tilt(world.pool_gravity([g for *_, g, _ in lifted], [m.num_frames for m in motions]),
+                                  options.camera_tilt)
         placed, alignment = world.to_world_shared(motions, gravity=gravity)
     place_s = (time.perf_counter() - t1) / len(motions)
     out = []
@@ -307,10 +317,11 @@ def estimate_motions(
 
 
 def _lift(kp: Keypoints2D, predictor: Predictor, height_m: float, focal_px: float,
-          reporter: Reporter, estimate_up: bool = True) -> tuple[Motion, bool]:
+          reporter: Reporter, estimate_up: bool = True,
+          camera_tilt: CameraTilt | None = None) -> tuple[Motion, bool]:
     """The network's camera-frame motion of one person, at `height_m` (and whether it had to
     be rescaled to it). estimate_up: also estimate the world up (`predictor.last_gravity`),
-    which only the world frame uses."""
+    which only the world frame uses; camera_tilt: the user's known angles, in its place."""
     T = kp.num_frames
     with reporter.stage("network", total=T) as update:
 
@@ -319,7 +330,7 @@ def _lift(kp: Keypoints2D, predictor: Predictor, height_m: float, focal_px: floa
             update(round(T * done / total) if total > 0 else 0, T)
 
         motion = predictor.predict(kp, focal_px=focal_px, height_m=height_m, progress=network_progress,
-                                   estimate_up=estimate_up)
+                                   estimate_up=estimate_up, camera_tilt=camera_tilt)
         update(T, T)
     try:  # before post-processing too: NaN would surface there as an opaque LinAlgError
         motion.check_finite()

@@ -90,9 +90,13 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
     focal = f"{r.focal_px:.0f} px"
     focal += " (default: image diagonal; pass --focal if known)" if r.focal_is_default else " (--focal)"
     rows.append(("focal length", focal))
+    gravity = getattr(r.world_alignment, "gravity", None)
+    given = tuple(getattr(gravity, "given", ()))  # the camera angles the user gave (--camera-pitch/-roll)
     if r.world_aligned:
         method = getattr(r.world_alignment, "ground_method", None)
         how = _GROUND_METHODS.get(method, method)
+        if method == "gravity" and given:
+            how = "up from the given camera tilt" if len(given) == 2 else f"up from the given camera {given[0]} and the estimate"
         if method == "gravity":
             used = getattr(r.world_alignment, "contact_frames_used", 0)
             if used:
@@ -102,17 +106,20 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
             else:
                 how += ", level from the lowest ankle (no contacts)"
         rows.append(("space", "world, floor at y = 0" + (f" ({how})" if how else "")))
-        gravity = getattr(r.world_alignment, "gravity", None)
         if gravity is not None:
             line = f"pitch {gravity.pitch_deg:+.1f}° (+ looks down), roll {gravity.roll_deg:+.1f}°"
             agree = getattr(r.world_alignment, "floor_gravity_angle_deg", float("nan"))
             if agree == agree:  # not NaN: a floor was fitted too
                 line += f"; floor plane {agree:.1f}° from it"
-            rows.append(("camera (estimated)", line))
+            label = ("camera (given)" if len(given) == 2 else
+                     f"camera ({given[0]} given, {'roll' if given[0] == 'pitch' else 'pitch'} estimated)" if given else
+                     "camera (estimated)")
+            rows.append((label, line))
     else:
         rows.append(("space", "camera (--camera-space)"))
     if getattr(r, "network", "") == "high-view":
-        rows.append(("network", f"the high-view network (camera estimated to look down more than {HIGH_VIEW_MIN_PITCH_DEG:.0f}°)"))
+        rows.append(("network", f"the high-view network (camera {'given' if 'pitch' in given else 'estimated'} to look down "
+                                f"more than {HIGH_VIEW_MIN_PITCH_DEG:.0f}°)"))
     contacts = getattr(r, "contact_report", None)
     if contacts is not None:
         rows.append(("foot contacts", f"{contacts.from_network} (frame, foot) from the network, "

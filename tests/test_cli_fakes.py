@@ -34,7 +34,8 @@ class FakePredictor:
         self.calls: list[dict] = []
         self.raise_in_predict = raise_in_predict
 
-    def predict(self, kp: Keypoints2D, focal_px=None, height_m=1.75, progress=None, estimate_up=True) -> Motion:
+    def predict(self, kp: Keypoints2D, focal_px=None, height_m=1.75, progress=None, estimate_up=True,
+                camera_tilt=None) -> Motion:
         self.calls.append({"kp": kp, "frames": kp.num_frames, "focal_px": focal_px, "height_m": height_m, "fps": kp.fps})
         if self.raise_in_predict is not None:
             raise self.raise_in_predict

@@ -120,7 +120,7 @@ def test_default_height():
 class FixedHeightPredictor(FakePredictor):
     """A predictor that ignores the requested height (always 1.50 m): the pipeline must rescale."""
 
-    def predict(self, kp, focal_px=None, height_m=1.75, progress=None, estimate_up=True):
+    def predict(self, kp, focal_px=None, height_m=1.75, progress=None, estimate_up=True, camera_tilt=None):
         return super().predict(kp, focal_px=focal_px, height_m=1.5, progress=progress)
 
 
@@ -183,7 +183,7 @@ class TiltedGravityPredictor(FakePredictor):
         self.tilts = list(tilts_deg)
         self.last_gravity = None
 
-    def predict(self, kp, focal_px=None, height_m=1.75, progress=None, estimate_up=True):
+    def predict(self, kp, focal_px=None, height_m=1.75, progress=None, estimate_up=True, camera_tilt=None):
         from model.gravity import GravityEstimate
 
         tilt = np.deg2rad(self.tilts[len(self.calls)])
@@ -390,6 +390,22 @@ def test_summary_says_where_world_up_came_from():
     assert "network" not in rows  # the default network goes unsaid
     rows = dict(summary_rows(_result(report=replace(report, network="high-view"))))
     assert rows["network"] == "the high-view network (camera estimated to look down more than 30°)"
+    # --camera-pitch / --camera-roll: the summary names what was given and what estimated.
+    from model.camera_tilt import CameraTilt
+    from model.gravity import with_known_tilt
+
+    for tilt, label, how in ((CameraTilt(35.0, 0.0), "camera (given)", "up from the given camera tilt"),
+                             (CameraTilt(pitch_deg=35.0), "camera (pitch given, roll estimated)",
+                              "up from the given camera pitch and the estimate"),
+                             (CameraTilt(roll_deg=0.0), "camera (roll given, pitch estimated)",
+                              "up from the given camera roll and the estimate")):
+        given = replace(WorldAlignment.identity(), ground_method="gravity",
+                        gravity=with_known_tilt(GravityEstimate.from_up(up), tilt))
+        rows = dict(summary_rows(_result(report=replace(report, world_alignment=given, network="high-view"))))
+        assert rows[label] == "pitch +35.0° (+ looks down), roll +0.0°" and "camera (estimated)" not in rows
+        assert rows["space"].startswith(f"world, floor at y = 0 ({how}, ")
+        expected = "given" if "pitch" in tilt.given else "estimated"
+        assert rows["network"] == f"the high-view network (camera {expected} to look down more than 30°)"
 
 
 def test_summary_says_how_far_the_feet_moved_the_depth():

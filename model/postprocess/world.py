@@ -97,7 +97,7 @@ class WorldAlignment:
             "contact_samples_used": int(self.contact_frames_used),
             "level_from": self.level_from,
             "gravity": None if self.gravity is None else {
-                k: (round(v, 4) if isinstance(v, float) else [round(x, 6) for x in v])
+                k: (round(v, 4) if isinstance(v, float) else v if k == "given" else [round(x, 6) for x in v])
                 for k, v in self.gravity.to_dict().items()},
             "floor_gravity_angle_deg": (None if not np.isfinite(self.floor_gravity_angle_deg)
                                         else round(float(self.floor_gravity_angle_deg), 3)),

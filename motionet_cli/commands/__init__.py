@@ -113,6 +113,27 @@ CameraSpaceOpt = Annotated[
         rich_help_panel=POST_PANEL,
     ),
 ]
+CameraPitchOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--camera-pitch",
+        metavar="DEG",
+        help="The camera's known tilt in degrees, + looking down (e.g. 0 for a levelled tripod); "
+        "replaces the estimated pitch for the floor and the choice of network.",
+        show_default=False,
+        rich_help_panel=POST_PANEL,
+    ),
+]
+CameraRollOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--camera-roll",
+        metavar="DEG",
+        help="The camera's known roll about its view axis in degrees; replaces the estimated roll.",
+        show_default=False,
+        rich_help_panel=POST_PANEL,
+    ),
+]
 RefineOpt = Annotated[
     bool,
     typer.Option(
@@ -192,10 +213,18 @@ def effective_flags(quiet: bool, debug: bool) -> tuple[bool, bool]:
 
 def pipeline_options(
     height: float | None, focal: float | None, units: Units, foot_ik: bool, camera_space: bool,
-    edits: ExportEdits | None = None,
+    edits: ExportEdits | None = None, camera_pitch: float | None = None, camera_roll: float | None = None,
 ) -> PipelineOptions:
     """Validate the shared option values (one-line CliError) and bundle them. `edits` are
     checked here for values no clip accepts, and against the clip once its length is known."""
+    from model.camera_tilt import CameraTilt
+
+    try:
+        tilt = CameraTilt(camera_pitch, camera_roll)
+    except ValueError as exc:
+        raise CliError(f"--camera-{'pitch' if 'pitch' in str(exc) else 'roll'}: {exc}") from None
+    if camera_space and tilt.given:
+        raise CliError(f"--camera-{tilt.given[0]} sets the world frame's up, which --camera-space does not use")
     if height is not None:
         from model.postprocess.height import check_height
 
@@ -214,7 +243,7 @@ def pipeline_options(
         raise CliError(str(exc)) from None
     return PipelineOptions(
         height_m=height, focal_px=focal, units=units.value, foot_ik=foot_ik, camera_space=camera_space,
-        edits=edits,
+        edits=edits, camera_tilt=tilt,
     )
 
 

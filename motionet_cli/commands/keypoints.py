@@ -17,6 +17,8 @@ from ..errors import CliError
 from ..progress import Reporter
 from . import (
     PERSON_HELP,
+    CameraPitchOpt,
+    CameraRollOpt,
     CameraSpaceOpt,
     EDIT_PANEL,
     OUTPUT_FPS_HELP,
@@ -102,6 +104,8 @@ def keypoints(
     refine: RefineOpt = True,
     foot_ik: FootIKOpt = True,
     camera_space: CameraSpaceOpt = False,
+    camera_pitch: CameraPitchOpt = None,
+    camera_roll: CameraRollOpt = None,
     in_place: InPlaceOpt = False,
     start: StartOpt = None,
     end: EndOpt = None,
@@ -128,7 +132,7 @@ def keypoints(
     quiet, debug = effective_flags(quiet, debug)
     edits = ExportEdits(start_s=start, end_s=end, fps=output_fps, in_place=in_place, tpose_frame=tpose_frame,
                          fps_option="--output-fps")
-    options = pipeline_options(height, focal, units, foot_ik, camera_space, edits)
+    options = pipeline_options(height, focal, units, foot_ik, camera_space, edits, camera_pitch, camera_roll)
     if not fps > 0:
         raise CliError(f"--fps must be positive, got {fps:g}")
     size = PL.parse_image_size(image_size) if image_size is not None else None

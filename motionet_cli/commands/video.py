@@ -14,6 +14,8 @@ from ..errors import CliError
 from ..progress import Reporter
 from . import (
     PERSON_HELP,
+    CameraPitchOpt,
+    CameraRollOpt,
     CameraSpaceOpt,
     EDIT_PANEL,
     OUTPUT_FPS_HELP,
@@ -157,6 +159,8 @@ def video(
     refine: RefineOpt = True,
     foot_ik: FootIKOpt = True,
     camera_space: CameraSpaceOpt = False,
+    camera_pitch: CameraPitchOpt = None,
+    camera_roll: CameraRollOpt = None,
     in_place: InPlaceOpt = False,
     start: StartOpt = None,
     end: EndOpt = None,
@@ -182,7 +186,7 @@ def video(
     quiet, debug = effective_flags(quiet, debug)
     # Cheap checks first: option values, then inputs, then every output path.
     edits = ExportEdits(start_s=start, end_s=end, fps=fps, in_place=in_place, tpose_frame=tpose_frame)
-    options = pipeline_options(height, focal, units, foot_ik, camera_space, edits)
+    options = pipeline_options(height, focal, units, foot_ik, camera_space, edits, camera_pitch, camera_roll)
     every_person = person is not None and person.strip().lower() == "all"
     rank = None if every_person else parse_person(person)
     if every_person and detector is not DetectorName.blazepose:
