@@ -111,6 +111,9 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
             agree = getattr(r.world_alignment, "floor_gravity_angle_deg", float("nan"))
             if agree == agree:  # not NaN: a floor was fitted too
                 line += f"; floor plane {agree:.1f}° from it"
+            missing = [name for name in ("pitch", "roll") if name not in given]
+            if missing:  # as for --focal: the user may know better than the estimate
+                line += f" (pass {' / '.join(f'--camera-{name}' for name in missing)} if known)"
             label = ("camera (given)" if len(given) == 2 else
                      f"camera ({given[0]} given, {'roll' if given[0] == 'pitch' else 'pitch'} estimated)" if given else
                      "camera (estimated)")

@@ -377,12 +377,12 @@ def test_summary_says_where_world_up_came_from():
     still = replace(align, level_from="still ankles")
     rows_still = dict(summary_rows(_result(report=replace(report, world_alignment=still))))
     assert rows_still["space"].endswith("level from where a still foot stands (no contacts))")
-    assert rows["camera (estimated)"] == "pitch +35.0° (+ looks down), roll +0.0°"
+    assert rows["camera (estimated)"] == "pitch +35.0° (+ looks down), roll +0.0° (pass --camera-pitch / --camera-roll if known)"
     assert rows["foot contacts"].startswith("40 (frame, foot) from the network, 25 added")
     align = replace(align, contact_frames_used=12, floor_gravity_angle_deg=3.25)
     rows = dict(summary_rows(_result(report=replace(report, world_alignment=align))))
     assert rows["space"].endswith("(up from the estimated gravity, level from the foot contacts)")
-    assert rows["camera (estimated)"].endswith("floor plane 3.2° from it")
+    assert rows["camera (estimated)"].endswith("floor plane 3.2° from it (pass --camera-pitch / --camera-roll if known)")
     align = replace(WorldAlignment.identity(), ground_method="camera_up")
     rows = dict(summary_rows(_result(report=replace(report, world_alignment=align))))
     assert "no gravity estimate" in rows["space"] and "camera (estimated)" not in rows
@@ -402,7 +402,8 @@ def test_summary_says_where_world_up_came_from():
         given = replace(WorldAlignment.identity(), ground_method="gravity",
                         gravity=with_known_tilt(GravityEstimate.from_up(up), tilt))
         rows = dict(summary_rows(_result(report=replace(report, world_alignment=given, network="high-view"))))
-        assert rows[label] == "pitch +35.0° (+ looks down), roll +0.0°" and "camera (estimated)" not in rows
+        hint = {2: "", 1: f" (pass --camera-{'roll' if 'pitch' in tilt.given else 'pitch'} if known)"}[len(tilt.given)]
+        assert rows[label] == "pitch +35.0° (+ looks down), roll +0.0°" + hint and "camera (estimated)" not in rows
         assert rows["space"].startswith(f"world, floor at y = 0 ({how}, ")
         expected = "given" if "pitch" in tilt.given else "estimated"
         assert rows["network"] == f"the high-view network (camera {expected} to look down more than 30°)"
