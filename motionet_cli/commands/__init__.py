@@ -219,10 +219,12 @@ def pipeline_options(
     checked here for values no clip accepts, and against the clip once its length is known."""
     from model.camera_tilt import CameraTilt
 
-    try:
-        tilt = CameraTilt(camera_pitch, camera_roll)
-    except ValueError as exc:
-        raise CliError(f"--camera-{'pitch' if 'pitch' in str(exc) else 'roll'}: {exc}") from None
+    for flag, angle in (("--camera-pitch", {"pitch_deg": camera_pitch}), ("--camera-roll", {"roll_deg": camera_roll})):
+        try:
+            CameraTilt(**angle)
+        except ValueError as exc:
+            raise CliError(f"{flag}: {exc}") from None
+    tilt = CameraTilt(camera_pitch, camera_roll)
     if camera_space and tilt.given:
         raise CliError(f"--camera-{tilt.given[0]} sets the world frame's up, which --camera-space does not use")
     if height is not None:
