@@ -209,6 +209,17 @@ def test_people_share_the_pooled_gravity_and_each_gets_contacts_and_foot_ik():
     up = np.asarray(alone.world_alignment.gravity.up)
     assert np.degrees(np.arctan2(up[2], up[1])) == pytest.approx(8.0, abs=1e-9)
     assert alone.world_alignment.gravity.spread_deg == 1.0
+    # --camera-pitch: the given pitch holds for the camera everyone shares, over the pooled
+    # estimates (2 degrees), and the pooled roll (0) is kept.
+    from model.camera_tilt import CameraTilt
+
+    given = P.estimate_motions(kps, TiltedGravityPredictor([0.0, 8.0]),
+                               P.PipelineOptions(camera_tilt=CameraTilt(pitch_deg=30.0)), Reporter())
+    for _, report, _, _ in given:
+        gravity = report.world_alignment.gravity
+        assert (gravity.pitch_deg, gravity.roll_deg) == pytest.approx((30.0, 0.0), abs=1e-9)
+        assert gravity.given == ("pitch",)
+        np.testing.assert_allclose(report.world_alignment.ground_normal, [0.0, np.cos(np.pi / 6), 0.5], atol=1e-9)
 
 
 def test_nan_motion_is_a_pipeline_error():
