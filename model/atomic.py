@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
 import tempfile
+import threading
 from pathlib import Path
 from typing import Iterator
 
@@ -37,3 +39,26 @@ def write_text_atomic(target: str | Path, text: str) -> None:
 def write_bytes_atomic(target: str | Path, data: bytes) -> None:
     with atomic_path(target) as tmp:
         tmp.write_bytes(data)
+
+
+@contextlib.contextmanager
+def ctrl_c_deferred() -> Iterator[None]:
+    """Hold back Ctrl-C (SIGINT) until the block ends, then raise the KeyboardInterrupt it would
+    have raised inside. For writes that an interrupt must not cut in half: torch.save stopped
+    mid-file raises its own RuntimeError ("unexpected pos ...") in place of the
+    KeyboardInterrupt, so an interrupted training reported a failure instead of saving its
+    checkpoint. Signals reach only the main thread, so elsewhere this does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if caught:
+        if callable(previous):
+            previous(signal.SIGINT, None)  # the handler that was in force (Python's raises KeyboardInterrupt)
+        elif previous == signal.SIG_DFL:
+            raise KeyboardInterrupt

@@ -9,11 +9,11 @@ full configuration, so `--resume` continues exactly.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import torch
 
+from .atomic import atomic_path, ctrl_c_deferred
 from .errors import InputError
 from .network import MotioNet, NetworkConfig
 
@@ -23,22 +23,16 @@ VERSION = 1
 
 
 def save_atomic(obj: dict, path: Path) -> None:
-    """torch.save to a temp file in the same folder, fsync, then rename over `path`."""
+    """torch.save to a temp file in the same folder, fsync, then rename over `path`
+    (`atomic.atomic_path`); a Ctrl-C meanwhile is raised once the file is in place
+    (`atomic.ctrl_c_deferred`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
+    with ctrl_c_deferred(), atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
             torch.save(obj, f)
             f.flush()
             os.fsync(f.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a checkpoint is a normal file
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def load_dict(path: Path, expected: tuple[str, ...] = (FORMAT, WEIGHTS_FORMAT)) -> dict:

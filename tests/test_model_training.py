@@ -487,6 +487,47 @@ def test_checkpoint_save_is_atomic(tmp_path, monkeypatch):
     assert [p.name for p in tmp_path.iterdir()] == ["c.pt"]  # no temp files left
 
 
+def test_ctrl_c_during_a_checkpoint_save_is_raised_after_the_file_is_whole(tmp_path, monkeypatch):
+    """Ctrl-C while torch.save writes (sent from inside the write, so it lands mid-file): the
+    KeyboardInterrupt comes after the file is in place, and the file loads. Before, the
+    interrupted zip writer raised its own RuntimeError ("unexpected pos ...") instead, and an
+    interrupted training reported an error, not a saved checkpoint (seen once in CI under
+    `motionet train --processes 2`)."""
+    import os
+    import signal
+
+    real_save = torch.save
+
+    def save_with_ctrl_c(obj, f, *a, **k):
+        os.kill(os.getpid(), signal.SIGINT)  # the handler runs between bytecodes: mid-save
+        return real_save(obj, f, *a, **k)
+
+    monkeypatch.setattr(torch, "save", save_with_ctrl_c)
+    path = tmp_path / "last.pt"
+    with pytest.raises(KeyboardInterrupt):
+        CK.save_atomic({"format": CK.FORMAT, "version": 1, "a": torch.arange(100000.0)}, path)
+    assert torch.equal(CK.load_dict(path)["a"], torch.arange(100000.0))
+    assert [p.name for p in tmp_path.iterdir()] == ["last.pt"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler is back
+
+
+def test_ctrl_c_deferred_outside_the_main_thread_does_nothing():
+    import threading
+
+    from model.atomic import ctrl_c_deferred
+
+    ran = []
+
+    def work():
+        with ctrl_c_deferred():
+            ran.append(True)
+
+    worker = threading.Thread(target=work)
+    worker.start()
+    worker.join()
+    assert ran == [True]
+
+
 def test_resume_accepts_older_configs_and_refuses_unknown_ones(tmp_path, library):
     out = tmp_path / "run"
     Trainer(TrainConfig(data=(), out=str(out), epochs=1, **SMALL), library=library).fit()
