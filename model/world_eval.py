@@ -200,13 +200,10 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
     mm = float(batch.metres_per_unit[0])
     true_bones = batch.bones[0].numpy().astype(np.float64) * mm
     kp, focal = _keypoints(batch)
-    tilt = {}
-    if given_tilt:
-        from .camera_tilt import CameraTilt
+    from .camera_tilt import CameraTilt
 
-        pitch, roll = C.pitch_roll_deg(batch.up[0].numpy().astype(np.float64))
-        tilt = {"camera_tilt": CameraTilt(float(pitch), float(roll))}
-    motion = predictor.predict(kp, focal_px=focal, height_m=S.stature(true_bones), **tilt)
+    tilt = CameraTilt(*(float(a) for a in C.pitch_roll_deg(batch.up[0].numpy().astype(np.float64)))) if given_tilt else None
+    motion = predictor.predict(kp, focal_px=focal, height_m=S.stature(true_bones), camera_tilt=tilt)
     gravity = getattr(predictor, "last_gravity", None)
     if oracle_gravity:
         from .gravity import GravityEstimate

@@ -96,7 +96,7 @@ class TruthPredictor:
         up = Rotation.from_rotvec([np.deg2rad(tilt_deg), 0, 0]).apply(batch.up[0].double().numpy())
         self.last_gravity = GravityEstimate.from_up(up)
 
-    def predict(self, kp, focal_px=None, height_m=None, progress=None):
+    def predict(self, kp, focal_px=None, height_m=None, progress=None, camera_tilt=None):
         return self.motion
 
 
