@@ -116,6 +116,24 @@ def open_video(path: str | Path) -> VideoInfo:
         cap.release()
 
 
+def read_frames_at(path: str | Path, indices) -> Iterator[tuple[int, np.ndarray]]:
+    """Yield `(index, frame)` for the upright BGR frames at `indices` (ascending), by seeking:
+    for reading a few frames of a long clip without decoding all of it. A frame the decoder
+    cannot reach is skipped. InputError, as for `open_video`, when the file cannot be opened."""
+    path = Path(path)
+    opened = _open(path)
+    cap = opened.capture
+    try:
+        for index in sorted({int(i) for i in indices}):
+            if not cap.set(cv2.CAP_PROP_POS_FRAMES, index):
+                continue
+            ok, frame = cap.read()
+            if ok and frame is not None:
+                yield index, _upright(frame, opened)
+    finally:
+        cap.release()
+
+
 class _End:
     """Queue sentinel: the reader finished (cleanly, or with `error`)."""
 

@@ -28,6 +28,7 @@ from torch import nn
 from . import camera as C
 from .camera_tilt import CameraTilt
 from .preprocess import mirror_up, with_mirror_image
+from .scene_lines import SceneVertical
 from .view_net import ViewNet, ViewNetConfig, load_view_net, save_view_net
 
 DEFAULT_GRAVITY_WEIGHTS = Path(__file__).resolve().parent.parent / "weights" / "gravity_default.pt"
@@ -48,6 +49,7 @@ class GravityEstimate:
         one: a large spread means the frames disagree (a moving camera, or poses the network
         cannot read), so the estimate deserves less trust.
     given: the angles the user gave instead (`with_known_tilt`), () when all were estimated.
+    from_lines: the angles read from the scene's vertical edges instead (`with_scene_vertical`).
     """
 
     up: np.ndarray
@@ -55,6 +57,7 @@ class GravityEstimate:
     roll_deg: float
     spread_deg: float
     given: tuple[str, ...] = ()  # which of "pitch", "roll" the user gave (`with_known_tilt`)
+    from_lines: tuple[str, ...] = ()  # which of them the scene's edges gave (`with_scene_vertical`)
 
     @staticmethod
     def from_up(up: np.ndarray, spread_deg: float = 0.0) -> "GravityEstimate":
@@ -67,21 +70,61 @@ class GravityEstimate:
         d = asdict(self)
         d["up"] = [float(x) for x in self.up]
         d["given"] = list(self.given)
+        d["from_lines"] = list(self.from_lines)
         return d
+
+
+def _with_angles(estimate: GravityEstimate | None, pitch_deg: float | None, roll_deg: float | None
+                 ) -> tuple[float, float, float]:
+    """(pitch, roll, spread) with each angle that is None taken from `estimate` (0 without one);
+    the spread is 0 when both were replaced (nothing estimated is left)."""
+    pitch = pitch_deg if pitch_deg is not None else (estimate.pitch_deg if estimate else 0.0)
+    roll = roll_deg if roll_deg is not None else (estimate.roll_deg if estimate else 0.0)
+    both = pitch_deg is not None and roll_deg is not None
+    spread = 0.0 if both or estimate is None else estimate.spread_deg
+    return float(pitch), float(roll), float(spread)
 
 
 def with_known_tilt(estimate: GravityEstimate | None, tilt: CameraTilt) -> GravityEstimate | None:
     """World up from the angles the user gave, each missing one taken from `estimate` (or 0 when
     there is none): what the user knows replaces the network's guess, angle by angle. With
     nothing given, `estimate` unchanged. `given` records which angles came from the user, and
-    `spread_deg` is 0 when both did (nothing was estimated)."""
+    `spread_deg` is 0 when both did (nothing was estimated); an angle the scene's edges gave and
+    the user did not stays marked in `from_lines`."""
     if not tilt.given:
         return estimate
-    pitch = tilt.pitch_deg if tilt.pitch_deg is not None else (estimate.pitch_deg if estimate else 0.0)
-    roll = tilt.roll_deg if tilt.roll_deg is not None else (estimate.roll_deg if estimate else 0.0)
-    spread = 0.0 if len(tilt.given) == 2 or estimate is None else estimate.spread_deg
-    up = C.up_from_pitch_roll(pitch, roll)
-    return GravityEstimate(up=up, pitch_deg=float(pitch), roll_deg=float(roll), spread_deg=float(spread), given=tilt.given)
+    pitch, roll, spread = _with_angles(estimate, tilt.pitch_deg, tilt.roll_deg)
+    lines = tuple(a for a in (estimate.from_lines if estimate else ()) if a not in tilt.given)
+    return GravityEstimate(up=C.up_from_pitch_roll(pitch, roll), pitch_deg=pitch, roll_deg=roll, spread_deg=spread,
+                           given=tilt.given, from_lines=lines)
+
+
+def with_scene_vertical(estimate: GravityEstimate | None, vertical: SceneVertical | None,
+                        focal_known: bool) -> GravityEstimate | None:
+    """The estimate corrected by what the scene's vertical edges say (`model.scene_lines`),
+    when they settled it:
+    - the roll is theirs: it needs no focal length;
+    - the pitch is theirs when `focal_known` (the user gave `--focal`); otherwise the estimate's
+      pitch is held inside the range the edges allow for any focal length in
+      `scene_lines.FOCAL_RATIO_RANGE` of the assumed one (`SceneVertical.pitch_range_deg`): a
+      level camera's parallel verticals pin the pitch near 0 whatever the lens, while a high
+      camera's converging ones bound it only loosely.
+    `from_lines` names the angles the edges set or moved. Unchanged without a `vertical` that
+    was found."""
+    if vertical is None or not vertical.found:
+        return estimate
+    if focal_known:
+        pitch = vertical.pitch_deg
+    else:
+        lo, hi = vertical.pitch_range_deg()
+        start = estimate.pitch_deg if estimate is not None else 0.0
+        pitch = min(max(start, lo), hi)
+    moved = focal_known or estimate is None or pitch != estimate.pitch_deg
+    roll = vertical.roll_deg
+    # The spread describes the estimate's frames; with the focal known nothing estimated is left.
+    spread = 0.0 if focal_known or estimate is None else estimate.spread_deg
+    return GravityEstimate(up=C.up_from_pitch_roll(pitch, roll), pitch_deg=float(pitch), roll_deg=float(roll),
+                           spread_deg=float(spread), from_lines=("pitch", "roll") if moved else ("roll",))
 
 
 class GravityNet(ViewNet):

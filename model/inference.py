@@ -34,7 +34,7 @@ from .errors import InputError
 from .contact_net import DEFAULT_CONTACT_WEIGHTS, ContactNet, estimate_contacts, load_contacts
 from .camera_tilt import CameraTilt
 from .gravity import (DEFAULT_GRAVITY_WEIGHTS, GravityEstimate, GravityNet, estimate_gravity, load_gravity,
-                      with_known_tilt)
+                      with_known_tilt, with_scene_vertical)
 from .preprocess import mirror_up, with_mirror_image
 from .keypoints import Keypoints2D
 from .kinematics import expand_rotations
@@ -43,6 +43,7 @@ from .motion import Motion, transform_motion
 from .quaternion import np_qcontinuous
 from .network import MotioNet, fold_batch_norm, receptive_field
 from .refine import RefineConfig, RefinedMotion, refine_to_keypoints
+from .scene_lines import LineSegments, SceneVertical, scene_vertical
 from .view_experts import (DEFAULT_HIGH_VIEW_WEIGHTS, DEFAULT_NETWORK, HIGH_VIEW_NETWORK, HighViewNetwork,
                            load_high_view, network_for_pitch)
 
@@ -162,6 +163,7 @@ class Predictor:
         self.level_roll = False
         self.level_roll_keep_deg = LEVEL_ROLL_KEEP_DEG
         self.last_gravity: GravityEstimate | None = None  # the latest clip's, camera frame
+        self.last_scene_vertical: SceneVertical | None = None  # what the scene's edges said, when given
         self.flip_average = flip_average
         self.refine = refine
         self.last_refinement: RefinedMotion | None = None  # what the latest clip's fit did
@@ -300,7 +302,8 @@ class Predictor:
 
     def predict(self, kp: Keypoints2D, focal_px: float | None = None, height_m: float = DEFAULT_HEIGHT_M,
                 progress: Callable[[int, int], None] | None = None, estimate_up: bool = True,
-                camera_tilt: CameraTilt | None = None) -> Motion:
+                camera_tilt: CameraTilt | None = None, scene_lines: LineSegments | None = None,
+                pitch_from_lines: bool = False) -> Motion:
         """Camera-frame Motion (X right, Y up, Z toward the viewer; metres, stature `height_m`)
         at the keypoints' frame rate, one frame per input frame.
 
@@ -310,7 +313,12 @@ class Predictor:
         `estimate_up` is on (off for output that stays in camera space, which has no use for it).
         camera_tilt: the camera's pitch and roll where the user knows them; they replace the
         estimate's (`gravity.with_known_tilt`), for world up and for the choice of network, and
-        with both known the gravity network is not run."""
+        with both known the gravity network is not run.
+        scene_lines: straight edges of the video's scene (`detectors.scene_lines`); where their
+        vertical ones settle world up (`scene_lines.scene_vertical`, searched near the gravity
+        network's estimate) they give the roll and bound the pitch, and with `pitch_from_lines`
+        (a focal length the user knows) give the pitch too (`gravity.with_scene_vertical`);
+        `last_scene_vertical` says what they gave. The user's `camera_tilt` still wins."""
         if kp.num_frames == 0:
             raise InputError("no frames to process", kp.source or None)
         pts = np.asarray(kp.points, dtype=np.float64)
@@ -348,6 +356,12 @@ class Predictor:
         tilt = camera_tilt or CameraTilt()
         self.last_gravity = (estimate_gravity(self.gravity, uv_m, conf_m)
                              if self.gravity is not None and estimate_up and len(tilt.given) < 2 else None)
+        self.last_scene_vertical = None
+        if estimate_up and scene_lines is not None and len(tilt.given) < 2:
+            prior = self.last_gravity.up if self.last_gravity is not None else np.array([0.0, 1.0, 0.0])
+            self.last_scene_vertical = scene_vertical(scene_lines, focal, prior)
+            self.last_gravity = with_scene_vertical(self.last_gravity, self.last_scene_vertical,
+                                                    focal_known=pitch_from_lines)
         if estimate_up:
             self.last_gravity = with_known_tilt(self.last_gravity, tilt)
         view_contacts = None if self.contact_net is None else estimate_contacts(self.contact_net, uv_m, conf_m)

@@ -183,14 +183,43 @@ def _keypoints(batch: Batch) -> tuple[Keypoints2D, float]:
     return Keypoints2D(points=pts, fps=MODEL_FPS, image_size=IMAGE_SIZE, source="evaluation"), focal
 
 
+def _scene_edges(batch: Batch, true_world: np.ndarray, true_focal_px: float, seed: int, verticals: int = 12,
+                 clutter: int = 20):
+    """Eight frames of one random scene's edges (`synthetic_scene.scene_segments`: `verticals`
+    posts, 12 wall edges, `clutter` edges at random angles) seen by the batch's true camera: its
+    pitch and roll, its height above the true floor, `true_focal_px`."""
+    from .synthetic_scene import SceneCamera, merge, scene_segments
+
+    mm = float(batch.metres_per_unit[0])
+    cam_pts = (batch.positions[0, 0].numpy() + batch.true_root()[0, 0, None].numpy()).astype(np.float64) * mm
+    _, rot = _true_world(batch)
+    # true_world = cam @ rot.T - (0, offset, 0): the camera centre (origin) sits at y = -offset.
+    offset = float((cam_pts @ rot.T)[0, 1] - true_world[0, 0, 1])
+    pitch, roll = (float(a) for a in C.pitch_roll_deg(batch.up[0].numpy().astype(np.float64)))
+    cam = SceneCamera(pitch, roll, 0.0, height_m=max(-offset, 0.05), focal_px=true_focal_px, image_size=IMAGE_SIZE)
+    rng = np.random.default_rng(seed)
+    base = scene_segments(cam, rng, verticals=verticals, clutter=clutter, noise_px=0.0)
+    frames = [type(base)(base.endpoints + rng.normal(0.0, 0.5, base.endpoints.shape), np.full(base.count, k),
+                         base.image_size, 1) for k in range(8)]
+    return merge(frames)
+
+
 def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gravity: bool = False,
                        motion_contacts: bool = True, keep_planted: bool = True, view_contacts: bool = False,
-                       ik_options: dict | None = None, given_tilt: bool = False) -> dict:
+                       ik_options: dict | None = None, given_tilt: bool = False, scene: str = "",
+                       scene_seed: int = 0) -> dict:
     """One clip's raw world-frame errors (see the module docstring). oracle_gravity: align with
     the true world up instead of the estimate (an upper bound that isolates the pose's share).
     given_tilt: hand the predictor the true camera pitch and roll (`--camera-pitch`,
     `--camera-roll`: what a user who knows the camera's tilt gets; the network is then chosen
     by the true pitch too).
+    scene: "" none; "edges": the straight edges of a random man-made scene seen by the clip's
+    true camera (`synthetic_scene.scene_segments`: 12 posts, 12 wall edges, 20 clutter edges a
+    frame, 8 frames of one fixed scene, 0.5 px of noise), handed to the predictor as
+    `motionet video` hands it a video's (`detectors.scene_lines`), read with the assumed focal
+    length; "edges+focal": the same, and the true focal length given (`--focal`), so that the
+    edges set the pitch too; either with "@V:C": V posts and C clutter edges instead (a sparser
+    or busier scene). Seeded by `scene_seed`.
     Also the ankles' heights above the floor, `feet_y` (output, scaled to the true stature) and
     `true_feet_y`, `(T, 2)` metres (right, left), for tests of what the feet do."""
     from .postprocess import world as W
@@ -203,7 +232,19 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
     from .camera_tilt import CameraTilt
 
     tilt = CameraTilt(*(float(a) for a in C.pitch_roll_deg(batch.up[0].numpy().astype(np.float64)))) if given_tilt else None
-    motion = predictor.predict(kp, focal_px=focal, height_m=S.stature(true_bones), camera_tilt=tilt)
+    edges = None
+    if scene:
+        # The sampler's keypoints are the true camera's scaled by focal_scale: a pixel is
+        # f_assumed u_assumed = f_assumed focal_scale u_true, so the true focal is their product.
+        scale = float(batch.focal_scale[0]) if batch.focal_scale is not None else 1.0
+        true_focal = focal * scale
+        kind, _, counts = scene.partition("@")
+        verticals, clutter = (int(x) for x in counts.split(":")) if counts else (12, 20)
+        edges = _scene_edges(batch, true_world, true_focal, scene_seed, verticals, clutter)
+        if kind == "edges+focal":
+            focal = true_focal
+    motion = predictor.predict(kp, focal_px=focal, height_m=S.stature(true_bones), camera_tilt=tilt,
+                               scene_lines=edges, pitch_from_lines=scene.startswith("edges+focal"))
     gravity = getattr(predictor, "last_gravity", None)
     if oracle_gravity:
         from .gravity import GravityEstimate
@@ -251,6 +292,7 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
         "root_accel": root_accel, "method": align.ground_method, "camera_pitch": float(tp),
         "feet_y": pred[:, _FEET, 1] * ratio, "true_feet_y": true_world[:, _FEET, 1],
         "network": getattr(predictor, "last_network", ""),
+        "from_lines": tuple(getattr(gravity, "from_lines", ())) if gravity is not None else (),
     }
 
 
@@ -304,7 +346,8 @@ def clip_summary(name: str, part: dict) -> dict:
     (both definitions) and gravity-aligned MPJPE, world up / pitch / roll error (deg), the true
     camera pitch (deg, + looks down), floor error (mm; NaN when the mocap foot is never down),
     contact F1 per foot (NaN when neither side has a contact), and which network lifted it
-    (`model.view_experts`; "" for a predictor that does not say)."""
+    (`model.view_experts`; "" for a predictor that does not say), and the camera angles the
+    scene's edges set or bounded (`from_lines`)."""
     mean = lambda x: float(np.mean(x)) if np.size(x) else float("nan")  # noqa: E731
     return {"clip": name, "frames": int(len(part["lean"])), "lean_deg": mean(part["lean"]),
             "lean_from_vertical_deg": mean(part["lean_from_vertical"]),
@@ -315,7 +358,7 @@ def clip_summary(name: str, part: dict) -> dict:
             "root_error_mm": mean(part["root"]), "up_from": part["method"],
             "contact_f1_right": f1(part["said"][:, 0], part["truth"][:, 0]),
             "contact_f1_left": f1(part["said"][:, 1], part["truth"][:, 1]),
-            "network": part.get("network", "")}
+            "network": part.get("network", ""), "from_lines": list(part.get("from_lines", ()))}
 
 
 def evaluate_world(library: MotionLibrary, predictor, clean: bool = True, seed: int = 2020,
@@ -323,17 +366,20 @@ def evaluate_world(library: MotionLibrary, predictor, clean: bool = True, seed: 
                    oracle_gravity: bool = False, motion_contacts: bool = True, keep_planted: bool = True,
                    view_contacts: bool = False, ik_options: dict | None = None,
                    progress: Callable[[int, int], None] | None = None,
-                   per_clip: list[dict] | None = None, given_tilt: bool = False) -> WorldMetrics:
+                   per_clip: list[dict] | None = None, given_tilt: bool = False,
+                   scene: str = "") -> WorldMetrics:
     """World-frame metrics of `predictor` over every clip of `library`, each seen by one seeded
     camera of `cameras` (the same cameras for every predictor and run). per_clip: a list that
     receives each clip's `clip_summary`, to see which clips carry the error. ik_options: keyword
-    arguments for `postprocess.foot_ik.foot_ik`. given_tilt: see `clip_world_metrics`."""
+    arguments for `postprocess.foot_ik.foot_ik`. given_tilt, scene: see `clip_world_metrics`
+    (each clip's scene seeded by its index)."""
     cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0, camera=cameras)
     sampler = Sampler(library, cfg, seed=seed)
     parts = []
     for i, clip in enumerate(library.clips):
         parts.append(clip_world_metrics(sampler.sample_clip(clip, clean=clean), predictor, foot_ik, oracle_gravity,
-                                        motion_contacts, keep_planted, view_contacts, ik_options, given_tilt))
+                                        motion_contacts, keep_planted, view_contacts, ik_options, given_tilt,
+                                        scene=scene, scene_seed=seed + i))
         if per_clip is not None:
             per_clip.append(clip_summary(clip.name, parts[-1]))
         if progress:

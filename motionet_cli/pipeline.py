@@ -47,6 +47,8 @@ if TYPE_CHECKING:  # these pull in torch / OpenCV; keep `motionet --help` fast
     from model.postprocess.contacts import ContactReport
     from model.postprocess.planted import PlantedReport
     from model.postprocess.world import WorldAlignment
+    from detectors.scene_lines import FrameKeeper
+    from model.scene_lines import LineSegments, SceneVertical
 
 
 class Predictor(Protocol):
@@ -60,6 +62,8 @@ class Predictor(Protocol):
         progress: Callable[[int, int], None] | None = None,
         estimate_up: bool = True,
         camera_tilt: CameraTilt | None = None,
+        scene_lines: LineSegments | None = None,
+        pitch_from_lines: bool = False,
     ) -> Motion: ...
 
 VIDEO_SUFFIXES: tuple[str, ...] = (".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v")
@@ -81,6 +85,9 @@ class PipelineOptions:
         (`model.motion_edit`).
     camera_tilt: the camera's pitch and roll where the user knows them (`--camera-pitch`,
         `--camera-roll`); they replace the gravity estimate's.
+    scene_lines: for video, read the camera's roll from the scene's vertical edges where they
+        settle it, and bound its pitch (with `focal_px`: read it) (`detectors.scene_lines`,
+        `model.scene_lines`, `gravity.with_scene_vertical`); `--no-scene-lines` turns it off.
     """
 
     height_m: float | None = None
@@ -90,6 +97,7 @@ class PipelineOptions:
     camera_space: bool = False
     edits: ExportEdits = ExportEdits()
     camera_tilt: CameraTilt = CameraTilt()
+    scene_lines: bool = True
 
 
 @dataclass(frozen=True)
@@ -153,6 +161,8 @@ class MotionReport:
     # Which MotioNet lifted the clip (`model.view_experts`): "default", or "high-view" for a
     # camera estimated to look down more than 30 degrees; "" when the predictor does not say.
     network: str = ""
+    # What the scene's vertical edges said of world up (video only; None when not searched).
+    scene_vertical: SceneVertical | None = None
 
 
 @dataclass(frozen=True)
@@ -238,9 +248,11 @@ def estimate_motion(
     predictor: Predictor,
     options: PipelineOptions,
     reporter: Reporter,
+    scene_lines: LineSegments | None = None,
 ) -> tuple[Motion, MotionReport, float, float]:
-    """Network + post-processing. Returns (motion, report, network seconds, post seconds)."""
-    return estimate_motions([kp], predictor, options, reporter)[0]
+    """Network + post-processing. Returns (motion, report, network seconds, post seconds).
+    scene_lines: the video's straight edges (`scene_edges`), for world up; None for keypoints."""
+    return estimate_motions([kp], predictor, options, reporter, scene_lines)[0]
 
 
 def estimate_motions(
@@ -248,6 +260,7 @@ def estimate_motions(
     predictor: Predictor,
     options: PipelineOptions,
     reporter: Reporter,
+    scene_lines: LineSegments | None = None,
 ) -> list[tuple[Motion, MotionReport, float, float]]:
     """`estimate_motion` for people filmed together (`--person all`): each lifted by the
     network on its own (keeping that prediction's gravity estimate, `predictor.last_gravity`),
@@ -262,10 +275,12 @@ def estimate_motions(
         focal_px, focal_default = resolve_focal(options.focal_px, kp.image_size)
         t0 = time.perf_counter()
         motion, rescaled = _lift(kp, predictor, height_m, focal_px, reporter, estimate_up=not options.camera_space,
-                                 camera_tilt=options.camera_tilt)
+                                 camera_tilt=options.camera_tilt, scene_lines=scene_lines,
+                                 pitch_from_lines=not focal_default)
         gravity = getattr(predictor, "last_gravity", None)  # this person's, read before the next lift
         network = getattr(predictor, "last_network", "")
-        lifted.append((motion, rescaled, focal_px, focal_default, _reprojection(predictor), network, gravity,
+        scene = getattr(predictor, "last_scene_vertical", None)
+        lifted.append((motion, rescaled, focal_px, focal_default, _reprojection(predictor), network, scene, gravity,
                        time.perf_counter() - t0))
 
     from model.postprocess import world
@@ -283,7 +298,8 @@ def estimate_motions(
         placed, alignment = world.to_world_shared(motions, gravity=gravity)
     place_s = (time.perf_counter() - t1) / len(motions)
     out = []
-    for motion, (_, rescaled, focal_px, focal_default, reprojection, network, _, net_s) in zip(placed, lifted, strict=True):
+    for motion, (_, rescaled, focal_px, focal_default, reprojection, network, scene, _, net_s) in zip(
+            placed, lifted, strict=True):
         t2 = time.perf_counter()
         from model.postprocess.feet import plant_feet
 
@@ -308,6 +324,7 @@ def estimate_motions(
             planted_report=feet.planted_report,
             reprojection=reprojection,
             network=network,
+            scene_vertical=scene,
         )
         out.append((motion, report, net_s, place_s + time.perf_counter() - t2))
     if not options.camera_space:  # sliding onto the floor may have moved the first root off X = Z = 0
@@ -318,10 +335,13 @@ def estimate_motions(
 
 def _lift(kp: Keypoints2D, predictor: Predictor, height_m: float, focal_px: float,
           reporter: Reporter, estimate_up: bool = True,
-          camera_tilt: CameraTilt | None = None) -> tuple[Motion, bool]:
+          camera_tilt: CameraTilt | None = None, scene_lines: LineSegments | None = None,
+          pitch_from_lines: bool = False) -> tuple[Motion, bool]:
     """The network's camera-frame motion of one person, at `height_m` (and whether it had to
     be rescaled to it). estimate_up: also estimate the world up (`predictor.last_gravity`),
-    which only the world frame uses; camera_tilt: the user's known angles, in its place."""
+    which only the world frame uses; camera_tilt: the user's known angles, in its place;
+    scene_lines, pitch_from_lines: the scene's edges, and whether their pitch can be trusted
+    (`Predictor.predict`)."""
     T = kp.num_frames
     with reporter.stage("network", total=T) as update:
 
@@ -330,7 +350,8 @@ def _lift(kp: Keypoints2D, predictor: Predictor, height_m: float, focal_px: floa
             update(round(T * done / total) if total > 0 else 0, T)
 
         motion = predictor.predict(kp, focal_px=focal_px, height_m=height_m, progress=network_progress,
-                                   estimate_up=estimate_up, camera_tilt=camera_tilt)
+                                   estimate_up=estimate_up, camera_tilt=camera_tilt, scene_lines=scene_lines,
+                                   pitch_from_lines=pitch_from_lines)
         update(T, T)
     try:  # before post-processing too: NaN would surface there as an opaque LinAlgError
         motion.check_finite()
@@ -341,6 +362,27 @@ def _lift(kp: Keypoints2D, predictor: Predictor, height_m: float, focal_px: floa
 
         return scale_to_height(motion, height_m), True
     return motion, False
+
+
+def wants_scene_edges(options: PipelineOptions) -> bool:
+    """Whether world up is read from the scene's edges too: not in camera space, not with
+    `--no-scene-lines`, not when the user gave both camera angles."""
+    return not options.camera_space and options.scene_lines and len(options.camera_tilt.given) < 2
+
+
+def scene_edges(video: Path, kps: Sequence[Keypoints2D], options: PipelineOptions, reporter: Reporter,
+                keeper: FrameKeeper | None = None) -> LineSegments | None:
+    """The straight edges of a few frames of `video` with the people of `kps` left out
+    (`detectors.scene_lines`; from the frames `keeper` kept during detection, if any), or None
+    where they are not wanted (`wants_scene_edges`)."""
+    if not wants_scene_edges(options) or not kps:
+        return None
+    from detectors.scene_lines import FRAMES, find_line_segments
+
+    with reporter.stage("reading the scene's edges", total=FRAMES) as update:
+        found = find_line_segments(video, kps[0], people=list(kps[1:]), kept=keeper.kept if keeper else None)
+        update(FRAMES, FRAMES)
+    return found
 
 
 def check_clip_edits(edits: ExportEdits, frames: int, fps: float, what: str | Path) -> None:
@@ -454,13 +496,20 @@ def run_video(
         # progress(n): video frames read so far (with choose_first, the share of the two passes'
         # work done, in video frames), which may overrun the container's estimate.
         frames = VideoFrames(job.input) if choose_first else iter_frames(job.input)
+        keeper = None
+        if not choose_first and wants_scene_edges(options):  # keep a few frames for the scene's edges
+            from detectors.scene_lines import FrameKeeper, frame_indices
+
+            frames = keeper = FrameKeeper(frames, frame_indices(total))
         kp = ST.detect_strided(detector, frames, info, stride,
                                lambda n: update(n, max(total, n)))
     choice = getattr(detector, "last_choice", None)  # detectors.blazepose.PersonChoice, if any
     t1 = time.perf_counter()
     check_clip_edits(options.edits, kp.num_frames, kp.fps, job.input)
+    edges = scene_edges(job.input, [kp], options, reporter, keeper)
+    t1 = time.perf_counter()
 
-    motion, report, net_s, post_s = estimate_motion(kp, predictor, options, reporter)
+    motion, report, net_s, post_s = estimate_motion(kp, predictor, options, reporter, edges)
 
     t2 = time.perf_counter()
     exported, edit_report = edit_for_export(motion, options)
@@ -519,8 +568,10 @@ def run_video_people(
     t1 = time.perf_counter()
     for kp in kps:
         check_clip_edits(options.edits, kp.num_frames, kp.fps, job.input)
+    edges = scene_edges(job.input, kps, options, reporter)
+    t1 = time.perf_counter()
 
-    estimated = estimate_motions(kps, predictor, options, reporter)
+    estimated = estimate_motions(kps, predictor, options, reporter, edges)
 
     t2 = time.perf_counter()
     # The same export edits for everyone (one clip, one time range), so the people stay in step.

@@ -22,6 +22,27 @@ _GROUND_METHODS = {
 }
 
 
+def _camera_label(given: tuple[str, ...], from_lines: tuple[str, ...], focal_known: bool) -> str:
+    """"camera (...)": where each of the pitch and roll came from: the user (--camera-pitch /
+    --camera-roll), the scene's vertical edges (the pitch only with --focal; without it the
+    edges bound the estimated pitch), or the gravity estimate."""
+    def source(angle: str) -> str:
+        if angle in given:
+            return "given"
+        if angle in from_lines:
+            return "from the scene's edges" if angle == "roll" or focal_known else "bounded by the scene's edges"
+        return "estimated"
+
+    order = ("given", "from the scene's edges", "bounded by the scene's edges", "estimated")
+    first, second = sorted(("pitch", "roll"), key=lambda a: order.index(source(a)))
+    if source(first) == source(second):
+        return f"camera ({source(first)})"
+    then = source(second)
+    if "the scene's edges" in source(first):
+        then = then.replace("the scene's edges", "them")
+    return f"camera ({first} {source(first)}, {second} {then})"
+
+
 def _seconds(s: float) -> str:
     return f"{s:.2f} s" if s < 10 else f"{s:.1f} s"
 
@@ -95,8 +116,12 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
     if r.world_aligned:
         method = getattr(r.world_alignment, "ground_method", None)
         how = _GROUND_METHODS.get(method, method)
+        lines = tuple(getattr(gravity, "from_lines", ()))
         if method == "gravity" and given:
             how = "up from the given camera tilt" if len(given) == 2 else f"up from the given camera {given[0]} and the estimate"
+        elif method == "gravity" and lines:
+            how = "up from the scene's vertical edges" if len(lines) == 2 and not r.focal_is_default else \
+                "up from the estimated gravity and the scene's vertical edges"
         if method == "gravity":
             used = getattr(r.world_alignment, "contact_frames_used", 0)
             if used:
@@ -111,13 +136,15 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
             agree = getattr(r.world_alignment, "floor_gravity_angle_deg", float("nan"))
             if agree == agree:  # not NaN: a floor was fitted too
                 line += f"; floor plane {agree:.1f}° from it"
-            missing = [name for name in ("pitch", "roll") if name not in given]
+            from_lines = tuple(getattr(gravity, "from_lines", ()))
+            settled = given + tuple(a for a in from_lines if a == "roll" or not r.focal_is_default)
+            missing = [name for name in ("pitch", "roll") if name not in settled]
             if missing:  # as for --focal: the user may know better than the estimate
                 line += f" (pass {' / '.join(f'--camera-{name}' for name in missing)} if known)"
-            label = ("camera (given)" if len(given) == 2 else
-                     f"camera ({given[0]} given, {'roll' if given[0] == 'pitch' else 'pitch'} estimated)" if given else
-                     "camera (estimated)")
-            rows.append((label, line))
+            rows.append((_camera_label(given, from_lines, not r.focal_is_default), line))
+        scene = getattr(r, "scene_vertical", None)
+        if scene is not None:
+            rows.append(("scene edges", scene.summary()))
     else:
         rows.append(("space", "camera (--camera-space)"))
     if getattr(r, "network", "") == "high-view":

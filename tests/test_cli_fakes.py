@@ -35,8 +35,9 @@ class FakePredictor:
         self.raise_in_predict = raise_in_predict
 
     def predict(self, kp: Keypoints2D, focal_px=None, height_m=1.75, progress=None, estimate_up=True,
-                camera_tilt=None) -> Motion:
-        self.calls.append({"kp": kp, "frames": kp.num_frames, "focal_px": focal_px, "height_m": height_m, "fps": kp.fps})
+                camera_tilt=None, scene_lines=None, pitch_from_lines=False) -> Motion:
+        self.calls.append({"kp": kp, "frames": kp.num_frames, "focal_px": focal_px, "height_m": height_m, "fps": kp.fps,
+                           "scene_lines": scene_lines, "pitch_from_lines": pitch_from_lines})
         if self.raise_in_predict is not None:
             raise self.raise_in_predict
         T = kp.num_frames
@@ -100,6 +101,11 @@ def install_fake_video_stack(monkeypatch, predictor: FakePredictor, on_frame: Ca
         for _ in range(n):
             yield np.zeros((4, 4, 3), np.uint8)
 
+    def read_frames_at(path, indices):  # blank frames: the scene has no edges
+        info = open_video(path)
+        for i in sorted({int(i) for i in indices if 0 <= int(i) < info.frame_count}):
+            yield i, np.zeros((info.height, info.width, 3), np.uint8)
+
     class VideoFrames:  # detectors.video.VideoFrames: read afresh on each iteration
         def __init__(self, path, k=1):
             self.path = path
@@ -139,6 +145,7 @@ def install_fake_video_stack(monkeypatch, predictor: FakePredictor, on_frame: Ca
     video_mod.open_video = open_video
     video_mod.iter_frames = iter_frames
     video_mod.VideoFrames = VideoFrames
+    video_mod.read_frames_at = read_frames_at
     base_mod = types.ModuleType("detectors.base")
     base_mod.make_detector = make_detector
     base_mod.made = Detector.made

@@ -120,7 +120,8 @@ def test_default_height():
 class FixedHeightPredictor(FakePredictor):
     """A predictor that ignores the requested height (always 1.50 m): the pipeline must rescale."""
 
-    def predict(self, kp, focal_px=None, height_m=1.75, progress=None, estimate_up=True, camera_tilt=None):
+    def predict(self, kp, focal_px=None, height_m=1.75, progress=None, estimate_up=True, camera_tilt=None,
+                scene_lines=None, pitch_from_lines=False):
         return super().predict(kp, focal_px=focal_px, height_m=1.5, progress=progress)
 
 
@@ -183,7 +184,8 @@ class TiltedGravityPredictor(FakePredictor):
         self.tilts = list(tilts_deg)
         self.last_gravity = None
 
-    def predict(self, kp, focal_px=None, height_m=1.75, progress=None, estimate_up=True, camera_tilt=None):
+    def predict(self, kp, focal_px=None, height_m=1.75, progress=None, estimate_up=True, camera_tilt=None,
+                scene_lines=None, pitch_from_lines=False):
         from model.gravity import GravityEstimate
 
         tilt = np.deg2rad(self.tilts[len(self.calls)])
@@ -418,6 +420,22 @@ def test_summary_says_where_world_up_came_from():
         assert rows["space"].startswith(f"world, floor at y = 0 ({how}, ")
         expected = "given" if "pitch" in tilt.given else "estimated"
         assert rows["network"] == f"the high-view network (camera {expected} to look down more than 30°)"
+    # The scene's vertical edges: the roll theirs, the pitch bounded; a line on what they found.
+    from model.gravity import with_scene_vertical
+    from model.scene_lines import SceneVertical
+
+    found = SceneVertical(up=np.array([0.0, 1.0, 0.0]), pitch_deg=0.0, roll_deg=0.0, edges=40, frames_used=7,
+                          frames_read=8, spread_deg=0.3)
+    edged = replace(WorldAlignment.identity(), ground_method="gravity",
+                    gravity=with_scene_vertical(GravityEstimate.from_up(up), found, focal_known=False))
+    rows = dict(summary_rows(_result(report=replace(report, world_alignment=edged, scene_vertical=found))))
+    assert rows["camera (roll from the scene's edges, pitch bounded by them)"] == \
+        "pitch +0.5° (+ looks down), roll +0.0° (pass --camera-pitch if known)"
+    assert rows["space"].startswith("world, floor at y = 0 (up from the estimated gravity and the scene's vertical edges, ")
+    assert rows["scene edges"] == "40 vertical edges in 7 of 8 frames (agreeing within 0.3°)"
+    unused = SceneVertical(None, frames_read=8, why_not="too few vertical edges")
+    rows = dict(summary_rows(_result(report=replace(report, scene_vertical=unused))))
+    assert rows["scene edges"] == "not used: too few vertical edges"
 
 
 def test_summary_says_how_far_the_feet_moved_the_depth():

@@ -96,7 +96,8 @@ class TruthPredictor:
         up = Rotation.from_rotvec([np.deg2rad(tilt_deg), 0, 0]).apply(batch.up[0].double().numpy())
         self.last_gravity = GravityEstimate.from_up(up)
 
-    def predict(self, kp, focal_px=None, height_m=None, progress=None, camera_tilt=None):
+    def predict(self, kp, focal_px=None, height_m=None, progress=None, camera_tilt=None, scene_lines=None,
+                pitch_from_lines=False):
         return self.motion
 
 
@@ -184,7 +185,7 @@ def test_evaluate_world_hands_one_summary_per_clip_in_order(monkeypatch):
     leans = iter([np.full(40, 2.0), np.full(40, 6.0)])
     pitches = iter([10.0, 45.0])
 
-    def canned(batch, predictor, *args):
+    def canned(batch, predictor, *args, **kwargs):
         n = batch.uv.shape[1]
         lean = next(leans)
         return {"gravity_mpjpe": np.full(n, 50.0), "lean": lean, "lean_from_vertical": lean / 2,

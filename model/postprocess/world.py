@@ -10,7 +10,7 @@ root (rotation pre-multiplied, position transformed); local joint rotations are 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -97,7 +97,7 @@ class WorldAlignment:
             "contact_samples_used": int(self.contact_frames_used),
             "level_from": self.level_from,
             "gravity": None if self.gravity is None else {
-                k: (round(v, 4) if isinstance(v, float) else v if k == "given" else [round(x, 6) for x in v])
+                k: (round(v, 4) if isinstance(v, float) else v if k in ("given", "from_lines") else [round(x, 6) for x in v])
                 for k, v in self.gravity.to_dict().items()},
             "floor_gravity_angle_deg": (None if not np.isfinite(self.floor_gravity_angle_deg)
                                         else round(float(self.floor_gravity_angle_deg), 3)),
@@ -319,7 +319,8 @@ def pool_gravity(estimates: Sequence[GravityEstimate | None], frames: Sequence[i
     person had none): the unit mean of their `up (3,)` vectors weighted by `frames` (each
     person's frame count). `spread_deg` is the frame-weighted RMS, over people, of each
     estimate's own spread combined with its angle to the pooled up, so people who disagree
-    make a large spread. With one estimate, that estimate; None when no one had one."""
+    make a large spread. With one estimate, that estimate; None when no one had one. Angles
+    that the scene's edges gave every person (`from_lines`) stay marked."""
     pairs = [(g, float(n)) for g, n in zip(estimates, frames, strict=True) if g is not None and n > 0]
     if not pairs:
         return None
@@ -334,7 +335,11 @@ def pool_gravity(estimates: Sequence[GravityEstimate | None], frames: Sequence[i
     off = np.array([float(angle_deg(u, pooled)) for u in ups])  # (P,) degrees
     own = np.array([g.spread_deg for g, _ in pairs])
     spread = float(np.sqrt(np.sum(w * (own ** 2 + off ** 2)) / w.sum()))
-    return GravityEstimate.from_up(pooled, spread_deg=spread)
+    # The scene's edges are the same for everyone: when they gave every person's angles, the
+    # pooled estimate still carries them (and the people's ups then differ only in pitch).
+    lines = {g.from_lines for g, _ in pairs}
+    from_lines = lines.pop() if len(lines) == 1 else ()
+    return replace(GravityEstimate.from_up(pooled, spread_deg=spread), from_lines=from_lines)
 
 
 def camera_space(motion: Motion) -> tuple[Motion, WorldAlignment]:

@@ -134,6 +134,15 @@ CameraRollOpt = Annotated[
         rich_help_panel=POST_PANEL,
     ),
 ]
+SceneLinesOpt = Annotated[
+    bool,
+    typer.Option(
+        "--scene-lines/--no-scene-lines",
+        help="Read the camera's roll from the scene's vertical edges (walls, posts, door frames) where they "
+        "settle it, and bound its pitch (with --focal: read the pitch too).",
+        rich_help_panel=POST_PANEL,
+    ),
+]
 RefineOpt = Annotated[
     bool,
     typer.Option(
@@ -214,6 +223,7 @@ def effective_flags(quiet: bool, debug: bool) -> tuple[bool, bool]:
 def pipeline_options(
     height: float | None, focal: float | None, units: Units, foot_ik: bool, camera_space: bool,
     edits: ExportEdits | None = None, camera_pitch: float | None = None, camera_roll: float | None = None,
+    scene_lines: bool = True,
 ) -> PipelineOptions:
     """Validate the shared option values (one-line CliError) and bundle them. `edits` are
     checked here for values no clip accepts, and against the clip once its length is known."""
@@ -245,7 +255,7 @@ def pipeline_options(
         raise CliError(str(exc)) from None
     return PipelineOptions(
         height_m=height, focal_px=focal, units=units.value, foot_ik=foot_ik, camera_space=camera_space,
-        edits=edits, camera_tilt=tilt,
+        edits=edits, camera_tilt=tilt, scene_lines=scene_lines,
     )
 
 

@@ -28,6 +28,7 @@ from . import (
     OutputOpt,
     QuietOpt,
     RefineOpt,
+    SceneLinesOpt,
     StartOpt,
     ThreadsOpt,
     TposeFrameOpt,
@@ -161,6 +162,7 @@ def video(
     camera_space: CameraSpaceOpt = False,
     camera_pitch: CameraPitchOpt = None,
     camera_roll: CameraRollOpt = None,
+    scene_lines: SceneLinesOpt = True,
     in_place: InPlaceOpt = False,
     start: StartOpt = None,
     end: EndOpt = None,
@@ -186,7 +188,8 @@ def video(
     quiet, debug = effective_flags(quiet, debug)
     # Cheap checks first: option values, then inputs, then every output path.
     edits = ExportEdits(start_s=start, end_s=end, fps=fps, in_place=in_place, tpose_frame=tpose_frame)
-    options = pipeline_options(height, focal, units, foot_ik, camera_space, edits, camera_pitch, camera_roll)
+    options = pipeline_options(height, focal, units, foot_ik, camera_space, edits, camera_pitch, camera_roll,
+                               scene_lines)
     every_person = person is not None and person.strip().lower() == "all"
     rank = None if every_person else parse_person(person)
     if every_person and detector is not DetectorName.blazepose:
