@@ -12,6 +12,11 @@ Variants (all with the shipped MotioNet weights and the 2D fit):
 - given: the true camera pitch and roll handed over as a user who knows them would
   (`--camera-pitch`, `--camera-roll`): like the oracle, but the network is chosen by the true
   pitch and the gravity network does not run;
+- edges, edges+focal: gravity+contacts with a random man-made scene's straight edges seen by the
+  true camera (`world_eval.clip_world_metrics(scene=...)`): the roll from them and the pitch
+  bounded by them, as `motionet video` does; "+focal": the true focal length given too
+  (`--focal`), so the edges set the pitch; "edges@V:C": V posts and C clutter edges a frame
+  instead of 12 and 20;
 - any variant ending in "-planted": without `postprocess.planted` (contacts carried while the
   image shows the foot unmoved, the body slid along its camera ray onto the floor);
 - any variant with "+view" in its name: also `contacts.still_in_view` (a foot still in the
@@ -112,7 +117,8 @@ def main() -> None:
         pred.refine = common.refine_config(a.fit)
         # The oracle aligns with the true up, but its network is still chosen by the estimate
         # (`model.view_experts`), as a user's would be: so it isolates the pose's own error.
-        pred.gravity = load_gravity(Path(a.gravity)) if "gravity" in variant or variant in ("oracle", "given") else None
+        pred.gravity = (load_gravity(Path(a.gravity)) if "gravity" in variant or variant.startswith("edges")
+                        or variant in ("oracle", "given") else None)
         pred.contact_net = load_contacts(Path(a.contacts)) if "net-contacts" in variant else None
         pred.rectify = variant.startswith("virtual")
         pred.level_roll = "+level" in variant
@@ -129,10 +135,12 @@ def main() -> None:
         t0 = time.perf_counter()
         clips = [] if a.per_clip else None
         m = evaluate_world(lib, pred, clean=not a.noisy, oracle_gravity=variant == "oracle",
-                           motion_contacts="+contacts" in variant or variant in ("oracle", "given"),
+                           motion_contacts="+contacts" in variant or variant in ("oracle", "given")
+                           or variant.startswith("edges"),
                            keep_planted=not variant.endswith("-planted"), view_contacts="+view" in variant,
                            ik_options=ik_options(variant),
-                           per_clip=clips, given_tilt=variant == "given")
+                           per_clip=clips, given_tilt=variant == "given",
+                           scene=variant.removesuffix("-planted") if variant.startswith("edges") else "")
         PC.still_in_view, PC.still_and_down = view_rule, rule  # this variant's limits end with it
         results["variants"][name] = {**m.to_dict(), "seconds": round(time.perf_counter() - t0, 1)}
         print(name, json.dumps(results["variants"][name]), flush=True)

@@ -1,0 +1,147 @@
+"""World up from the scene's vertical edges (`model.scene_lines`), against known geometry, and
+what reading the edges costs.
+
+1. Accuracy: random cameras of the widened range (pitch -20..60, roll +-15, 0.5-3 m high), each
+   over one random scene (`model.synthetic_scene`: posts, wall edges, clutter), drawn into
+   1280x720 frames and written to an MJPG video, then read by the shipped path
+   (`detectors.scene_lines.find_line_segments`: OpenCV's LSD on 8 frames) and solved from a
+   prior that is off by a gravity estimate's typical error (Gaussian, 5 degrees in pitch, 3 in
+   roll). Reported: how often the edges answer, and the up, pitch and roll errors with the true
+   focal length and with the focal length off by the ratios of `--focal-ratios` (what a
+   default focal does to a phone's lens), plus how often the true pitch lies in the range the
+   answer allows (`SceneVertical.pitch_range_deg`).
+2. Cost: seconds of `find_line_segments` on a real video (`--video`, e.g. the Sports2D demo),
+   several runs, with its frames sought in the file and with them kept during one reading.
+
+    python bench/bench_scene_lines.py --cameras 100 --video ../shared/data/video/sports2d_demo.mp4 \\
+        --json bench/results/scene_lines.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import common  # noqa: E402,F401  (puts the repository on sys.path)
+from common import _cpu_model as cpu_name  # noqa: E402
+from detectors.scene_lines import find_line_segments  # noqa: E402
+from model import camera as C  # noqa: E402
+from model.gravity import angle_deg  # noqa: E402
+from model.keypoints import Keypoints2D  # noqa: E402
+from model.scene_lines import scene_vertical  # noqa: E402
+from model.synthetic_scene import SceneCamera, draw_scene, scene_segments  # noqa: E402
+
+
+def _video_of(img: np.ndarray, path: Path, frames: int = 24) -> None:
+    import cv2
+
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, (img.shape[1], img.shape[0]))
+    for _ in range(frames):
+        writer.write(img)
+    writer.release()
+
+
+def accuracy(cameras: int, ratios: list[float], seed: int, verticals: int, clutter: int) -> dict:
+    rng = np.random.default_rng(seed)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(cameras):
+            cam = SceneCamera(rng.uniform(-20, 60), rng.uniform(-15, 15), rng.uniform(0, 360), rng.uniform(0.5, 3.0))
+            segs = scene_segments(cam, rng, verticals=verticals, horizontals=12, clutter=clutter, noise_px=0.0)
+            path = Path(tmp) / f"scene{i}.avi"
+            _video_of(draw_scene(segs), path)
+            kp = Keypoints2D(np.zeros((24, 17, 3)), 30.0, cam.image_size)
+            found_edges = find_line_segments(path, kp)
+            prior = C.up_from_pitch_roll(cam.pitch_deg + rng.normal(0, 5), cam.roll_deg + rng.normal(0, 3))
+            row = {"pitch": cam.pitch_deg, "roll": cam.roll_deg}
+            for ratio in [1.0] + ratios:
+                # Read with a focal `ratio` times the true one.
+                sv = scene_vertical(found_edges, cam.focal_px * ratio, prior)
+                key = f"x{ratio:g}"
+                if not sv.found:
+                    row[key] = None
+                    continue
+                lo, hi = sv.pitch_range_deg()
+                row[key] = {"up": float(angle_deg(sv.up, cam.up())), "pitch": sv.pitch_deg - cam.pitch_deg,
+                            "roll": sv.roll_deg - cam.roll_deg, "in_range": bool(lo <= cam.pitch_deg <= hi)}
+            rows.append(row)
+    out = {}
+    for key in [f"x{r:g}" for r in [1.0] + ratios]:
+        ok = [r[key] for r in rows if r[key] is not None]
+        up = np.array([o["up"] for o in ok])
+        out[key] = {
+            "answered": len(ok), "of": len(rows),
+            "up_error_median_deg": float(np.median(up)) if ok else None,
+            "up_error_p95_deg": float(np.percentile(up, 95)) if ok else None,
+            "up_error_max_deg": float(up.max()) if ok else None,
+            "pitch_error_median_deg": float(np.median(np.abs([o["pitch"] for o in ok]))) if ok else None,
+            "roll_error_median_deg": float(np.median(np.abs([o["roll"] for o in ok]))) if ok else None,
+            "roll_error_max_deg": float(np.max(np.abs([o["roll"] for o in ok]))) if ok else None,
+            "true_pitch_in_range": float(np.mean([o["in_range"] for o in ok])) if ok else None,
+        }
+    return out
+
+
+def cost(video: Path, runs: int) -> dict:
+    """Seconds of `find_line_segments` on `video`: seeking its 8 frames in the file (as for
+    `--choose-first` and `--person all`), and from frames a `FrameKeeper` kept while the video was
+    read once (the default path; the keeping itself is timed apart)."""
+    from detectors.scene_lines import FrameKeeper, frame_indices
+    from detectors.video import iter_frames, open_video
+
+    info = open_video(video)
+    kp = Keypoints2D(np.zeros((info.frame_count, 17, 3)), info.fps, (info.width, info.height))
+    seek, kept_s, keep_s, count = [], [], [], 0
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        count = find_line_segments(video, kp).count
+        seek.append(time.perf_counter() - t0)
+        plain_t = time.perf_counter()
+        for _frame in iter_frames(video):
+            pass
+        plain = time.perf_counter() - plain_t
+        keeper = FrameKeeper(iter_frames(video), frame_indices(info.frame_count))
+        t1 = time.perf_counter()
+        for _frame in keeper:
+            pass
+        keep_s.append(time.perf_counter() - t1 - plain)
+        t2 = time.perf_counter()
+        find_line_segments(video, kp, kept=keeper.kept)
+        kept_s.append(time.perf_counter() - t2)
+    return {"video": str(video), "size": [info.width, info.height], "edges": count,
+            "seek_seconds": [round(s, 3) for s in seek], "seek_median_s": round(float(np.median(seek)), 3),
+            "kept_seconds": [round(s, 3) for s in kept_s], "kept_median_s": round(float(np.median(kept_s)), 3),
+            "keeping_extra_seconds": [round(s, 3) for s in keep_s]}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--cameras", type=int, default=100)
+    ap.add_argument("--focal-ratios", default="0.8,1.25,1.59",
+                    help="assumed focal / true focal, comma-separated (1.59: a phone's 0.63-diagonal lens read with the default)")
+    ap.add_argument("--verticals", type=int, default=12)
+    ap.add_argument("--clutter", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--video", type=Path, default=None)
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--json", type=Path, default=None)
+    a = ap.parse_args()
+    results = {"cpu": cpu_name(), "cameras": a.cameras, "verticals": a.verticals,
+               "clutter": a.clutter,
+               "accuracy": accuracy(a.cameras, [float(r) for r in a.focal_ratios.split(",")], a.seed, a.verticals,
+                                    a.clutter)}
+    if a.video is not None:
+        results["cost"] = cost(a.video, a.runs)
+    print(json.dumps(results, indent=1))
+    if a.json:
+        a.json.parent.mkdir(parents=True, exist_ok=True)
+        a.json.write_text(json.dumps(results, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
