@@ -136,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--detect-fps", type=float, default=None, help="pass --detect-fps to motionet video")
     ap.add_argument("--parallel-frames", type=int, default=None, help="pass --parallel-frames N to motionet video")
+    ap.add_argument("--no-scene-lines", action="store_true", help="pass --no-scene-lines to motionet video")
     ap.add_argument("--source-frames", type=int, default=None,
                     help="loop only the first N frames of --video (39: Sports2D before a second person walks in)")
     ap.add_argument("--crop-x", type=int, nargs=2, metavar=("X0", "X1"), default=None,
@@ -203,6 +204,8 @@ def main(argv: list[str] | None = None) -> int:
                 cmd += ["--detect-fps", str(args.detect_fps)]
             if args.parallel_frames is not None:
                 cmd += ["--parallel-frames", str(args.parallel_frames)]
+            if args.no_scene_lines:
+                cmd += ["--no-scene-lines"]
             run = common.run_child(cmd, sample_every_s=1.0)
             video.unlink()
             if run.returncode != 0:
@@ -236,6 +239,7 @@ def main(argv: list[str] | None = None) -> int:
                                          title=f"motionet video on a looped {'cropped, 720 px high' if args.crop_x else '1280x720'} clip, {args.threads} threads"
                                          + (f", --detect-fps {args.detect_fps:g}" if args.detect_fps else "")
                                          + (f", --parallel-frames {args.parallel_frames}" if args.parallel_frames else "")
+                                         + (", --no-scene-lines" if args.no_scene_lines else "")
                                          + (f", first {args.source_frames} source frames" if args.source_frames else "")
                                          + (f", columns {args.crop_x[0]}-{args.crop_x[1] - 1}" if args.crop_x else "")
                                          + (f", shifted {args.shift_x} px" if args.shift_x else "")))
@@ -246,7 +250,8 @@ def main(argv: list[str] | None = None) -> int:
         tables.append(line)
     common.write_json(args.json, {"bench": "memory", "command": common.command_line(), "machine": machine,
                                   "threads": args.threads, "detect_fps": args.detect_fps,
-                                  "parallel_frames": args.parallel_frames, "source_frames": args.source_frames,
+                                  "parallel_frames": args.parallel_frames, "no_scene_lines": args.no_scene_lines,
+                                  "source_frames": args.source_frames,
                                   "crop_x": args.crop_x, "shift_x": args.shift_x, "keypoints": kp_results, "video": video_results,
                                   "target_mb": TARGET_MB, "tables": tables})
     return 0
