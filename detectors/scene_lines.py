@@ -71,14 +71,35 @@ def small_grey(frame_bgr: np.ndarray, max_side: int = MAX_SIDE_PX) -> tuple[np.n
     return grey, scale
 
 
+def content_box(grey: np.ndarray, flat: float = 3.0) -> tuple[tuple[int, int], tuple[int, int]]:
+    """((x0, y0), (x1, y1)): the frame without flat bars along its sides, rows or columns whose
+    pixels vary by less than `flat` grey levels (standard deviation) from their edge inwards,
+    plus 2 pixels so that the bar's own boundary is left out too."""
+    g = grey.astype(np.float32)
+    rows, cols = g.std(axis=1) >= flat, g.std(axis=0) >= flat
+
+    def span(busy: np.ndarray) -> tuple[int, int]:
+        idx = np.flatnonzero(busy)
+        if idx.size == 0:
+            return 0, busy.size
+        lo, hi = int(idx[0]), int(idx[-1]) + 1
+        return (lo + 2 if lo > 0 else 0), (hi - 2 if hi < busy.size else hi)
+
+    (y0, y1), (x0, x1) = span(rows), span(cols)
+    return (x0, y0), (x1, y1)
+
+
 def segments_in_frame(grey: np.ndarray, scale: float, image_size: tuple[int, int], detector: cv2.LineSegmentDetector,
                       min_length: float = MIN_LENGTH) -> np.ndarray:
     """`(N, 2, 2)` pixel ends, at full size, of the straight edges in one frame given as
-    `small_grey` returns it, at least `min_length` of the diagonal of `image_size` long."""
-    found = detector.detect(grey)[0]
+    `small_grey` returns it, at least `min_length` of the diagonal of `image_size` long. Flat
+    bars along the frame's sides (letterboxing, pillarboxing) are cut off first: their inner
+    edges are straight lines of the frame, not of the scene, and would read as a level camera."""
+    (x0, y0), (x1, y1) = content_box(grey)
+    found = detector.detect(np.ascontiguousarray(grey[y0:y1, x0:x1]))[0] if x1 - x0 > 8 and y1 - y0 > 8 else None
     if found is None:
         return np.zeros((0, 2, 2))
-    ends = found.reshape(-1, 2, 2).astype(np.float64) / scale
+    ends = (found.reshape(-1, 2, 2).astype(np.float64) + [x0, y0]) / scale
     keep = np.linalg.norm(ends[:, 1] - ends[:, 0], axis=-1) >= min_length * float(np.hypot(*image_size))
     return ends[keep]
 

@@ -365,3 +365,27 @@ def test_reading_with_another_focal_keeps_the_roll_and_stays_in_the_pitch_range(
         assert lo <= pitch <= hi  # ratio 1 is inside the range
 
     check()
+
+
+def test_letterbox_and_pillarbox_bars_are_not_scene_edges():
+    """A scene seen from 35 degrees above with roll 8, pillarboxed and letterboxed in black: the
+    bars' straight inner edges (the frame's verticals, a level camera's) are cut off, and the
+    answer is the scene's."""
+    from detectors.scene_lines import content_box, segments_in_frame
+    import cv2
+
+    rng = np.random.default_rng(8)
+    cam = SceneCamera(35.0, 8.0, yaw_deg=5.0, height_m=2.5)
+    img = draw_scene(scene_segments(cam, rng, verticals=20, horizontals=10, clutter=10, noise_px=0.0))
+    img[:, :160] = 0
+    img[:, -160:] = 0
+    img[:60] = 0
+    img[-60:] = 0
+    grey = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+    assert content_box(grey) == ((162, 62), (1280 - 162, 720 - 62))
+    ends = segments_in_frame(grey, 1.0, cam.image_size, cv2.createLineSegmentDetector(cv2.LSD_REFINE_STD))
+    assert not np.any(np.all(np.abs(ends[..., 0] - 160) < 3, axis=1))  # no edge along a bar
+    segs = SL.LineSegments(np.concatenate([ends] * 8), np.repeat(np.arange(8), len(ends)), cam.image_size, 8)
+    found = SL.scene_vertical(segs, cam.focal_px, C.up_from_pitch_roll(30.0, 3.0))
+    assert found.found and angle_deg(found.up, cam.up()) < 0.5
+    assert content_box(np.full((100, 200), 40, np.uint8)) == ((0, 0), (200, 100))  # all flat: keep all
