@@ -123,6 +123,7 @@ class KeypointsOptions:
     image_size: tuple[int, int] | None = None
     person: int | None = None
     layout: str | None = None
+    scene_video: Path | None = None  # --scene-video: the source video, for the scene's edges
 
 
 @dataclass(frozen=True)
@@ -624,9 +625,11 @@ def run_keypoints(
     options: PipelineOptions,
     reporter: Reporter,
 ) -> PipelineResult:
-    """Keypoints read from an OpenPose folder (`read_keypoints`, `read_s` seconds) -> outputs."""
+    """Keypoints read from an OpenPose folder (`read_keypoints`, `read_s` seconds) -> outputs;
+    with `kopts.scene_video`, world up also from that video's scene edges (`scene_edges`)."""
     check_clip_edits(options.edits, kp.num_frames, kp.fps, job.input)
-    motion, report, net_s, post_s = estimate_motion(kp, predictor, options, reporter)
+    edges = None if kopts.scene_video is None else scene_edges(kopts.scene_video, [kp], options, reporter)
+    motion, report, net_s, post_s = estimate_motion(kp, predictor, options, reporter, edges)
 
     t2 = time.perf_counter()
     exported, edit_report = edit_for_export(motion, options)

@@ -389,3 +389,34 @@ def test_letterbox_and_pillarbox_bars_are_not_scene_edges():
     found = SL.scene_vertical(segs, cam.focal_px, C.up_from_pitch_roll(30.0, 3.0))
     assert found.found and angle_deg(found.up, cam.up()) < 0.5
     assert content_box(np.full((100, 200), 40, np.uint8)) == ((0, 0), (200, 100))  # all flat: keep all
+
+
+def test_keypoints_read_the_scene_of_their_video(tmp_path, monkeypatch, capsys):
+    """`motionet keypoints DIR --scene-video FILE`: the video's size becomes the image size,
+    its edges go to the predictor; a size that disagrees with --image-size, or a file that is
+    not there, is one line naming the video."""
+    from motionet_cli.app import main
+    from tests.test_cli_fakes import FakePredictor, install_fake_video_stack, write_fake_video, write_openpose_folder
+
+    monkeypatch.setenv("COLUMNS", "250")
+    predictor = FakePredictor()
+    install_fake_video_stack(monkeypatch, predictor)
+    folder = write_openpose_folder(tmp_path / "kp", 12)
+    clip = write_fake_video(tmp_path / "clip.mp4", 12)  # the fake decoder's frames are 640x480
+    out = tmp_path / "a.bvh"
+    assert main(["keypoints", str(folder), "--fps", "30", "-o", str(out), "--scene-video", str(clip)]) == 0, \
+        capsys.readouterr().err
+    call = predictor.calls[-1]
+    assert tuple(call["kp"].image_size) == (640, 480)
+    assert isinstance(call["scene_lines"], SL.LineSegments) and call["scene_lines"].image_size == (640, 480)
+    assert call["scene_lines"].frames_read == 8
+    capsys.readouterr()
+    code = main(["keypoints", str(folder), "--fps", "30", "-o", str(out), "--scene-video", str(clip),
+                 "--image-size", "1920x1080"])
+    err = capsys.readouterr().err
+    assert code == 2 and "differs from the video's 640x480" in err and "clip.mp4" in err and len(err.strip().splitlines()) == 1
+    code = main(["keypoints", str(folder), "--fps", "30", "-o", str(out), "--scene-video", str(tmp_path / "none.mp4")])
+    err = capsys.readouterr().err
+    assert code == 2 and "none.mp4" in err and "--scene-video: no such file" in err
+    main(["keypoints", str(folder), "--fps", "30", "-o", str(out)])
+    assert predictor.calls[-1]["scene_lines"] is None  # no video, no edges

@@ -96,6 +96,12 @@ def keypoints(
         Layout | None,
         typer.Option("--layout", help="Keypoint layout of pose_keypoints_2d (default: from the number of keypoints; body25b must be named).", show_default=False, rich_help_panel=INPUT_PANEL),
     ] = None,
+    scene_video: Annotated[
+        Path | None,
+        typer.Option("--scene-video", metavar="FILE", help="The video the keypoints were detected on: its size is the image size, "
+                     "and its scene's vertical edges set the camera's roll and bound its pitch, as in motionet video.",
+                     show_default=False, rich_help_panel=INPUT_PANEL),
+    ] = None,
     preview: PreviewOpt = None,
     plots: PlotsOpt = None,
     height: HeightOpt = None,
@@ -136,6 +142,9 @@ def keypoints(
     if not fps > 0:
         raise CliError(f"--fps must be positive, got {fps:g}")
     size = PL.parse_image_size(image_size) if image_size is not None else None
+    if scene_video is not None:
+        check_input_file(scene_video, "--scene-video")
+        size = _scene_video_size(scene_video, size)
     check_person(person)
     check_threads(threads)
     check_input_file(weights, "--weights")
@@ -144,7 +153,8 @@ def keypoints(
     jobs = PL.plan_jobs([folder], output, stem_of=lambda p: Path(p).resolve().name, preview=preview, plots_dir=plots)
     P.set_threads(threads)
 
-    kopts = P.KeypointsOptions(fps=fps, image_size=size, person=person, layout=None if layout is None else layout.value)
+    kopts = P.KeypointsOptions(fps=fps, image_size=size, person=person, layout=None if layout is None else layout.value,
+                               scene_video=scene_video)
     # Reading JSON is cheap and is where malformed input shows up: do it before loading the network.
     t0 = time.perf_counter()
     kp = P.read_keypoints(folder, kopts)
@@ -154,6 +164,18 @@ def keypoints(
         return P.run_keypoints(job, kp, read_s, predictor, kopts, options, reporter)
 
     run_jobs(jobs, run_one, weights, quiet, refine, high_view)
+
+
+def _scene_video_size(video: Path, size: tuple[int, int] | None) -> tuple[int, int]:
+    """The upright frame size of `--scene-video` (InputError naming it when it is no video),
+    which must agree with `--image-size` when both are given (CliError)."""
+    from detectors.video import open_video
+
+    info = open_video(video)
+    found = (int(info.width), int(info.height))
+    if size is not None and tuple(size) != found:
+        raise CliError(f"--image-size {size[0]}x{size[1]} differs from the video's {found[0]}x{found[1]}", video)
+    return found
 
 
 def register(app: typer.Typer) -> None:
