@@ -93,7 +93,8 @@ FocalOpt = Annotated[
         "--focal",
         metavar="PX",
         help="Camera focal length in pixels (default: the image diagonal, a 53° diagonal field "
-        "of view; a phone's main camera is about 0.6 × diagonal).",
+        "of view; a phone's main camera is about 0.6 × diagonal). With it, the scene's vertical edges "
+        "also set the camera's pitch.",
         show_default=False,
         rich_help_panel=POST_PANEL,
     ),
