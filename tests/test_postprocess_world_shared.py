@@ -68,6 +68,14 @@ def test_pool_gravity_weights_people_by_frames_and_spreads_by_disagreement():
     one = _estimate(3.0, spread_deg=1.5)
     assert world.pool_gravity([None, one], [10, 10]) is one
     assert world.pool_gravity([None, None], [10, 10]) is None
+    # The scene's edges set everyone's roll and bounded one person's pitch: the pooled estimate
+    # keeps both marks; one person without the edges' correction drops them.
+    from dataclasses import replace
+
+    a, b = replace(_estimate(0.0), from_lines=("roll",)), replace(_estimate(6.0), from_lines=("pitch", "roll"))
+    assert world.pool_gravity([a, b], [100, 100]).from_lines == ("pitch", "roll")
+    assert world.pool_gravity([a, a], [100, 100]).from_lines == ("roll",)
+    assert world.pool_gravity([a, _estimate(6.0)], [100, 100]).from_lines == ()
 
 
 def test_with_gravity_world_up_is_the_estimate_and_the_floor_still_the_lowest():

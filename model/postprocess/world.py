@@ -319,8 +319,9 @@ def pool_gravity(estimates: Sequence[GravityEstimate | None], frames: Sequence[i
     person had none): the unit mean of their `up (3,)` vectors weighted by `frames` (each
     person's frame count). `spread_deg` is the frame-weighted RMS, over people, of each
     estimate's own spread combined with its angle to the pooled up, so people who disagree
-    make a large spread. With one estimate, that estimate; None when no one had one. Angles
-    that the scene's edges gave every person (`from_lines`) stay marked."""
+    make a large spread. With one estimate, that estimate; None when no one had one. When the
+    scene's edges corrected every person's estimate, the angles they set or bounded stay marked
+    (`from_lines`)."""
     pairs = [(g, float(n)) for g, n in zip(estimates, frames, strict=True) if g is not None and n > 0]
     if not pairs:
         return None
@@ -335,10 +336,11 @@ def pool_gravity(estimates: Sequence[GravityEstimate | None], frames: Sequence[i
     off = np.array([float(angle_deg(u, pooled)) for u in ups])  # (P,) degrees
     own = np.array([g.spread_deg for g, _ in pairs])
     spread = float(np.sqrt(np.sum(w * (own ** 2 + off ** 2)) / w.sum()))
-    # The scene's edges are the same for everyone: when they gave every person's angles, the
-    # pooled estimate still carries them (and the people's ups then differ only in pitch).
-    lines = {g.from_lines for g, _ in pairs}
-    from_lines = lines.pop() if len(lines) == 1 else ()
+    # The scene's edges are the same for everyone: when they set every person's roll (and held
+    # each pitch in the range they allow), the pooled up has that roll and a pitch in that range,
+    # so it carries every angle they set or bounded for anyone.
+    marks = [set(g.from_lines) for g, _ in pairs]
+    from_lines = tuple(a for a in ("pitch", "roll") if any(a in m for m in marks)) if all(marks) else ()
     return replace(GravityEstimate.from_up(pooled, spread_deg=spread), from_lines=from_lines)
 
 
