@@ -74,17 +74,6 @@ class GravityEstimate:
         return d
 
 
-def _with_angles(estimate: GravityEstimate | None, pitch_deg: float | None, roll_deg: float | None
-                 ) -> tuple[float, float, float]:
-    """(pitch, roll, spread) with each angle that is None taken from `estimate` (0 without one);
-    the spread is 0 when both were replaced (nothing estimated is left)."""
-    pitch = pitch_deg if pitch_deg is not None else (estimate.pitch_deg if estimate else 0.0)
-    roll = roll_deg if roll_deg is not None else (estimate.roll_deg if estimate else 0.0)
-    both = pitch_deg is not None and roll_deg is not None
-    spread = 0.0 if both or estimate is None else estimate.spread_deg
-    return float(pitch), float(roll), float(spread)
-
-
 def with_known_tilt(estimate: GravityEstimate | None, tilt: CameraTilt) -> GravityEstimate | None:
     """World up from the angles the user gave, each missing one taken from `estimate` (or 0 when
     there is none): what the user knows replaces the network's guess, angle by angle. With
@@ -93,10 +82,12 @@ def with_known_tilt(estimate: GravityEstimate | None, tilt: CameraTilt) -> Gravi
     the user did not stays marked in `from_lines`."""
     if not tilt.given:
         return estimate
-    pitch, roll, spread = _with_angles(estimate, tilt.pitch_deg, tilt.roll_deg)
+    pitch = tilt.pitch_deg if tilt.pitch_deg is not None else (estimate.pitch_deg if estimate else 0.0)
+    roll = tilt.roll_deg if tilt.roll_deg is not None else (estimate.roll_deg if estimate else 0.0)
+    spread = 0.0 if len(tilt.given) == 2 or estimate is None else estimate.spread_deg
     lines = tuple(a for a in (estimate.from_lines if estimate else ()) if a not in tilt.given)
-    return GravityEstimate(up=C.up_from_pitch_roll(pitch, roll), pitch_deg=pitch, roll_deg=roll, spread_deg=spread,
-                           given=tilt.given, from_lines=lines)
+    return GravityEstimate(up=C.up_from_pitch_roll(pitch, roll), pitch_deg=float(pitch), roll_deg=float(roll),
+                           spread_deg=float(spread), given=tilt.given, from_lines=lines)
 
 
 def with_scene_vertical(estimate: GravityEstimate | None, vertical: SceneVertical | None,

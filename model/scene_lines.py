@@ -20,7 +20,8 @@ Roll comes out free of the focal length: scaling the image about its centre, whi
 wrong focal length does to normalised coordinates, keeps the vanishing point's direction from
 the centre. Pitch does not: tan(pitch) scales with the focal length's error, and with the default
 focal (the image diagonal) a phone's lens of 0.6 diagonals reads tan(pitch) 1.6x too large. So
-callers take the pitch from the lines only where the focal length is known (`pitch_from_lines`).
+without a known focal length the edges only bound the pitch (`SceneVertical.pitch_range_deg`,
+`gravity.with_scene_vertical`).
 
 Pure numpy: the edges come from `detectors.scene_lines` (OpenCV's line segment detector).
 Written here: no dependency of the project solves for a vanishing point, and what is needed (one
@@ -31,7 +32,7 @@ hundred lines of numpy on top of OpenCV's detector.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import stats
@@ -56,7 +57,7 @@ MIN_TOLERANCE_DEG = 0.75
 SAME_LINE_DEG = 0.5  # edges whose planes are this close are one line of the image (`distinct_lines`)
 RANSAC_PAIRS = 400
 # The true focal length over the assumed one, where nobody gave it: from a phone's wide lens read
-# with the default (image diagonal, 0.6 diagonals: 0.6) to a 1.5x zoom. The pitch the edges allow
+# with the default image diagonal (about 0.6) to a 1.5x zoom. The pitch the edges allow
 # is the range these ratios give (`SceneVertical.pitch_range_deg`).
 FOCAL_RATIO_RANGE = (0.5, 1.5)
 PITCH_MARGIN_DEG = 0.5  # the range widened by the edges' own error (0.06 median, 0.31 at most: RESULTS 22)
@@ -116,7 +117,6 @@ class SceneVertical:
     frames_read: int = 0
     spread_deg: float = float("nan")
     why_not: str = ""
-    per_frame_up: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
     @property
     def found(self) -> bool:
@@ -138,13 +138,6 @@ class SceneVertical:
             return (f"{self.edges} vertical edges in {self.frames_used} of {self.frames_read} frames "
                     f"(agreeing within {self.spread_deg:.1f}°)")
         return f"not used: {self.why_not}"
-
-    def to_dict(self) -> dict:
-        return {"found": self.found, "up": None if self.up is None else [float(x) for x in self.up],
-                "pitch_deg": None if not self.found else round(self.pitch_deg, 3),
-                "roll_deg": None if not self.found else round(self.roll_deg, 3),
-                "edges": self.edges, "frames_used": self.frames_used, "frames_read": self.frames_read,
-                "spread_deg": None if not self.found else round(self.spread_deg, 3), "why_not": self.why_not}
 
 
 def plane_normals(ends_uv: np.ndarray) -> np.ndarray:
@@ -356,15 +349,14 @@ def scene_vertical(segments: LineSegments, focal_px: float, prior_up: np.ndarray
     if len(answers) < need:
         why = ("too few vertical edges" if not answers else
                f"vertical edges settled only {len(answers)} of {read} frames")
-        return SceneVertical(None, frames_used=len(answers), frames_read=read, why_not=why,
-                             per_frame_up=np.array(answers).reshape(-1, 3))
+        return SceneVertical(None, frames_used=len(answers), frames_read=read, why_not=why)
     used = np.concatenate(inlier_sets)
     up = least_squares_up(normals[used], lengths[used], prior).up
     per_frame = np.array(answers)
     spread = float(np.sqrt(np.mean(np.degrees(np.arccos(np.clip(per_frame @ up, -1.0, 1.0))) ** 2)))
     if spread > MAX_FRAME_SPREAD_DEG:
         return SceneVertical(None, frames_used=len(answers), frames_read=read, spread_deg=spread,
-                             why_not=f"frames disagree by {spread:.1f}° (a moving camera?)", per_frame_up=per_frame)
+                             why_not=f"frames disagree by {spread:.1f}° (a moving camera?)")
     pitch, roll = C.pitch_roll_deg(up)
     return SceneVertical(up=up, pitch_deg=float(pitch), roll_deg=float(roll), edges=int(used.size),
-                         frames_used=len(answers), frames_read=read, spread_deg=spread, per_frame_up=per_frame)
+                         frames_used=len(answers), frames_read=read, spread_deg=spread)

@@ -122,6 +122,16 @@ def scene_segments(cam: SceneCamera, rng: np.random.Generator, verticals: int = 
     return LineSegments(endpoints=e, frames=np.full(e.shape[0], frame), image_size=cam.image_size, frames_read=1)
 
 
+def fixed_camera_frames(cam: SceneCamera, rng: np.random.Generator, frames: int = 8, noise_px: float = 0.5,
+                        **scene: int) -> LineSegments:
+    """`frames` frames of one random scene (`scene_segments` with `scene`'s counts) seen by a
+    fixed camera: the same edges in every frame, each frame with its own Gaussian `noise_px` on
+    the ends, as a detector finds them again and again in a still shot."""
+    base = scene_segments(cam, rng, noise_px=0.0, **scene)
+    return merge([LineSegments(base.endpoints + rng.normal(0.0, noise_px, base.endpoints.shape),
+                               np.full(base.count, k), base.image_size, 1) for k in range(frames)])
+
+
 def merge(parts: list[LineSegments]) -> LineSegments:
     """One `LineSegments` of several frames' (each keeps its `frames`; `frames_read` adds up)."""
     return LineSegments(endpoints=np.concatenate([p.endpoints for p in parts]),

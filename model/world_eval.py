@@ -155,9 +155,10 @@ def _share(part: np.ndarray, whole: np.ndarray) -> float:
     return float("nan") if n == 0 else float(np.sum(part)) / n
 
 
-def _true_world(batch: Batch) -> tuple[np.ndarray, np.ndarray]:
+def _true_world(batch: Batch) -> tuple[np.ndarray, float]:
     """The clip's true joints `(T, 17, 3)` in a gravity-aligned frame (metres, +Y up, Y = 0 on
-    the floor estimated from the contact ankles) and the camera -> that frame rotation `(3, 3)`."""
+    the floor estimated from the contact ankles) and the camera centre's height above that
+    floor (metres)."""
     from .postprocess.foot_ik import rotations_between
 
     mm = float(batch.metres_per_unit[0])
@@ -169,8 +170,9 @@ def _true_world(batch: Batch) -> tuple[np.ndarray, np.ndarray]:
     contact = batch.contacts[0].numpy() > 0.5
     ankle_y = world[:, _FEET, 1]
     level = np.median(ankle_y[contact]) if contact.any() else np.percentile(ankle_y.min(axis=1), 10)
-    world[..., 1] -= level - S.ANKLE_HEIGHT_FRACTION * S.stature(bones)
-    return world, rot
+    shift = level - S.ANKLE_HEIGHT_FRACTION * S.stature(bones)
+    world[..., 1] -= shift
+    return world, float(-shift)  # the camera centre, at the camera frame's origin, moved by the shift
 
 
 def _keypoints(batch: Batch) -> tuple[Keypoints2D, float]:
@@ -183,25 +185,17 @@ def _keypoints(batch: Batch) -> tuple[Keypoints2D, float]:
     return Keypoints2D(points=pts, fps=MODEL_FPS, image_size=IMAGE_SIZE, source="evaluation"), focal
 
 
-def _scene_edges(batch: Batch, true_world: np.ndarray, true_focal_px: float, seed: int, verticals: int = 12,
+def _scene_edges(batch: Batch, camera_height_m: float, true_focal_px: float, seed: int, verticals: int = 12,
                  clutter: int = 20):
-    """Eight frames of one random scene's edges (`synthetic_scene.scene_segments`: `verticals`
-    posts, 12 wall edges, `clutter` edges at random angles) seen by the batch's true camera: its
-    pitch and roll, its height above the true floor, `true_focal_px`."""
-    from .synthetic_scene import SceneCamera, merge, scene_segments
+    """Eight frames of one random scene's edges (`synthetic_scene.fixed_camera_frames`:
+    `verticals` posts, 12 wall edges, `clutter` edges at random angles) seen by the batch's true
+    camera: its pitch and roll, its height above the true floor, `true_focal_px`."""
+    from .synthetic_scene import SceneCamera, fixed_camera_frames
 
-    mm = float(batch.metres_per_unit[0])
-    cam_pts = (batch.positions[0, 0].numpy() + batch.true_root()[0, 0, None].numpy()).astype(np.float64) * mm
-    _, rot = _true_world(batch)
-    # true_world = cam @ rot.T - (0, offset, 0): the camera centre (origin) sits at y = -offset.
-    offset = float((cam_pts @ rot.T)[0, 1] - true_world[0, 0, 1])
     pitch, roll = (float(a) for a in C.pitch_roll_deg(batch.up[0].numpy().astype(np.float64)))
-    cam = SceneCamera(pitch, roll, 0.0, height_m=max(-offset, 0.05), focal_px=true_focal_px, image_size=IMAGE_SIZE)
-    rng = np.random.default_rng(seed)
-    base = scene_segments(cam, rng, verticals=verticals, clutter=clutter, noise_px=0.0)
-    frames = [type(base)(base.endpoints + rng.normal(0.0, 0.5, base.endpoints.shape), np.full(base.count, k),
-                         base.image_size, 1) for k in range(8)]
-    return merge(frames)
+    cam = SceneCamera(pitch, roll, 0.0, height_m=max(camera_height_m, 0.05), focal_px=true_focal_px,
+                      image_size=IMAGE_SIZE)
+    return fixed_camera_frames(cam, np.random.default_rng(seed), verticals=verticals, clutter=clutter)
 
 
 def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gravity: bool = False,
@@ -225,7 +219,7 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
     from .postprocess import world as W
     from .postprocess.feet import plant_feet
 
-    true_world, _ = _true_world(batch)
+    true_world, camera_height = _true_world(batch)
     mm = float(batch.metres_per_unit[0])
     true_bones = batch.bones[0].numpy().astype(np.float64) * mm
     kp, focal = _keypoints(batch)
@@ -240,7 +234,7 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
         true_focal = focal * scale
         kind, _, counts = scene.partition("@")
         verticals, clutter = (int(x) for x in counts.split(":")) if counts else (12, 20)
-        edges = _scene_edges(batch, true_world, true_focal, scene_seed, verticals, clutter)
+        edges = _scene_edges(batch, camera_height, true_focal, scene_seed, verticals, clutter)
         if kind == "edges+focal":
             focal = true_focal
     motion = predictor.predict(kp, focal_px=focal, height_m=S.stature(true_bones), camera_tilt=tilt,

@@ -505,7 +505,6 @@ def run_video(
         kp = ST.detect_strided(detector, frames, info, stride,
                                lambda n: update(n, max(total, n)))
     choice = getattr(detector, "last_choice", None)  # detectors.blazepose.PersonChoice, if any
-    t1 = time.perf_counter()
     check_clip_edits(options.edits, kp.num_frames, kp.fps, job.input)
     edges = scene_edges(job.input, [kp], options, reporter, keeper)
     t1 = time.perf_counter()
@@ -566,7 +565,6 @@ def run_video_people(
         kps = ST.detect_strided(detector, VideoFrames(job.input), info, stride,
                                 lambda n: update(n, max(total, n)), every_person=True)
     choices = list(getattr(detector, "last_choices", []))
-    t1 = time.perf_counter()
     for kp in kps:
         check_clip_edits(options.edits, kp.num_frames, kp.fps, job.input)
     edges = scene_edges(job.input, kps, options, reporter)
@@ -628,7 +626,9 @@ def run_keypoints(
     """Keypoints read from an OpenPose folder (`read_keypoints`, `read_s` seconds) -> outputs;
     with `kopts.scene_video`, world up also from that video's scene edges (`scene_edges`)."""
     check_clip_edits(options.edits, kp.num_frames, kp.fps, job.input)
+    t1 = time.perf_counter()
     edges = None if kopts.scene_video is None else scene_edges(kopts.scene_video, [kp], options, reporter)
+    read_s += time.perf_counter() - t1  # reading the scene's edges is part of reading the input
     motion, report, net_s, post_s = estimate_motion(kp, predictor, options, reporter, edges)
 
     t2 = time.perf_counter()

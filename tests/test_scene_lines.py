@@ -11,16 +11,14 @@ from model import camera as C
 from model import scene_lines as SL
 from model.gravity import GravityEstimate, angle_deg, with_known_tilt, with_scene_vertical
 from model.camera_tilt import CameraTilt
-from model.synthetic_scene import SceneCamera, draw_scene, merge, scene_segments
+from model.synthetic_scene import SceneCamera, draw_scene, fixed_camera_frames, merge, scene_segments
 
 
 def _clip(cam: SceneCamera, rng, frames: int = 8, same_scene: bool = True, **kw) -> SL.LineSegments:
     """Edges of `frames` frames: one scene seen again and again by a fixed camera (with fresh
     endpoint noise per frame), or with `same_scene=False` a new random scene in each."""
     if same_scene:
-        base = scene_segments(cam, rng, noise_px=0.0, **kw)
-        return merge([SL.LineSegments(base.endpoints + rng.normal(0, 0.5, base.endpoints.shape),
-                                      np.full(base.count, k), base.image_size, 1) for k in range(frames)])
+        return fixed_camera_frames(cam, rng, frames, **kw)
     return merge([scene_segments(cam, rng, frame=k, **kw) for k in range(frames)])
 
 
