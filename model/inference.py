@@ -43,6 +43,7 @@ from .motion import Motion, transform_motion
 from .quaternion import np_qcontinuous
 from .network import MotioNet, fold_batch_norm, receptive_field
 from .refine import RefineConfig, RefinedMotion, refine_to_keypoints
+from .scene_focal import SceneFocal, scene_focal
 from .scene_lines import LineSegments, SceneVertical, scene_vertical
 from .view_experts import (DEFAULT_HIGH_VIEW_WEIGHTS, DEFAULT_NETWORK, HIGH_VIEW_NETWORK, HighViewNetwork,
                            load_high_view, network_for_pitch)
@@ -164,6 +165,8 @@ class Predictor:
         self.level_roll_keep_deg = LEVEL_ROLL_KEEP_DEG
         self.last_gravity: GravityEstimate | None = None  # the latest clip's, camera frame
         self.last_scene_vertical: SceneVertical | None = None  # what the scene's edges said, when given
+        self.last_scene_focal: SceneFocal | None = None  # what their horizontal ones said of the focal length
+        self.last_focal_px = float("nan")  # the focal length the latest clip was read with
         self.flip_average = flip_average
         self.refine = refine
         self.last_refinement: RefinedMotion | None = None  # what the latest clip's fit did
@@ -300,41 +303,12 @@ class Predictor:
                 torch.cat(depth, dim=1).numpy().astype(np.float64),
                 torch.sigmoid(torch.cat(logits, dim=1)).numpy().astype(np.float64))
 
-    def predict(self, kp: Keypoints2D, focal_px: float | None = None, height_m: float = DEFAULT_HEIGHT_M,
-                progress: Callable[[int, int], None] | None = None, estimate_up: bool = True,
-                camera_tilt: CameraTilt | None = None, scene_lines: LineSegments | None = None,
-                pitch_from_lines: bool = False) -> Motion:
-        """Camera-frame Motion (X right, Y up, Z toward the viewer; metres, stature `height_m`)
-        at the keypoints' frame rate, one frame per input frame.
-
-        With `rectify` the network runs in a virtual camera turned to look straight at the
-        performer (`camera.rectify_to_subject`) and the result is turned back into the real
-        camera; `last_gravity` is the clip's world up when a gravity network is loaded and
-        `estimate_up` is on (off for output that stays in camera space, which has no use for it).
-        camera_tilt: the camera's pitch and roll where the user knows them; they replace the
-        estimate's (`gravity.with_known_tilt`), for world up and for the choice of network, and
-        with both known the gravity network is not run.
-        scene_lines: straight edges of the video's scene (`detectors.scene_lines`); where their
-        vertical ones settle world up (`scene_lines.scene_vertical`, searched near the gravity
-        network's estimate) they give the roll and bound the pitch, and with `pitch_from_lines`
-        (a focal length the user knows) give the pitch too (`gravity.with_scene_vertical`);
-        `last_scene_vertical` says what they gave. The user's `camera_tilt` still wins."""
-        if kp.num_frames == 0:
-            raise InputError("no frames to process", kp.source or None)
-        pts = np.asarray(kp.points, dtype=np.float64)
-        if not np.all(np.isfinite(pts)):
-            raise InputError("keypoints contain NaN or Inf", kp.source or None)
-        conf = np.clip(pts[..., 2], 0.0, 1.0)
-        if not np.any(conf > 0):
-            raise InputError("no person was detected in any frame", kp.source or None)
-        if not (np.isfinite(kp.fps) and (kp.num_frames - 1) * MODEL_FPS / kp.fps < MAX_MODEL_FRAMES):
-            raise InputError(f"{kp.num_frames} frames at {kp.fps:g} fps would be more than {MAX_MODEL_FRAMES} "
-                             f"frames at the model's {MODEL_FPS:g} fps; check the frame rate", kp.source or None)
-        focal = float(focal_px) if focal_px else C.default_focal_px(kp.image_size)
-        if not (np.isfinite(focal) and focal > 0):
-            raise InputError(f"focal length must be a positive number of pixels, got {focal:g}", kp.source or None)
+    @staticmethod
+    def _model_inputs(kp: Keypoints2D, xy: np.ndarray, conf: np.ndarray, focal: float) -> tuple[np.ndarray, np.ndarray]:
+        """Keypoints `xy (T, 17, 2)` pixels and confidences `conf (T, 17)` as the networks read
+        them: normalised with `focal`, at `MODEL_FPS`: uv `(T', 17, 2)`, confidence `(T', 17)`."""
         with np.errstate(over="ignore", invalid="ignore"):
-            uv = C.pixels_to_normalised(pts[..., :2], kp.image_size, focal)
+            uv = C.pixels_to_normalised(xy, kp.image_size, focal)
         # A keypoint that far off-axis is no detection (and would overflow the float32 network).
         far = (conf > 0) & ~np.all(np.abs(uv) <= MAX_NORMALISED, axis=-1)
         if far.any():
@@ -353,15 +327,67 @@ class Predictor:
         present_m = resample_positions((conf > 0).astype(np.float64), kp.fps, MODEL_FPS) > 0.999
         conf_m = conf_m * present_m
         uv_m = uv_m * present_m[..., None]
+        return uv_m, conf_m
+
+    def predict(self, kp: Keypoints2D, focal_px: float | None = None, height_m: float = DEFAULT_HEIGHT_M,
+                progress: Callable[[int, int], None] | None = None, estimate_up: bool = True,
+                camera_tilt: CameraTilt | None = None, scene_lines: LineSegments | None = None,
+                pitch_from_lines: bool = False, focal_from_scene: bool = False) -> Motion:
+        """Camera-frame Motion (X right, Y up, Z toward the viewer; metres, stature `height_m`)
+        at the keypoints' frame rate, one frame per input frame.
+
+        With `rectify` the network runs in a virtual camera turned to look straight at the
+        performer (`camera.rectify_to_subject`) and the result is turned back into the real
+        camera; `last_gravity` is the clip's world up when a gravity network is loaded and
+        `estimate_up` is on (off for output that stays in camera space, which has no use for it).
+        camera_tilt: the camera's pitch and roll where the user knows them; they replace the
+        estimate's (`gravity.with_known_tilt`), for world up and for the choice of network, and
+        with both known the gravity network is not run.
+        scene_lines: straight edges of the video's scene (`detectors.scene_lines`); where their
+        vertical ones settle world up (`scene_lines.scene_vertical`, searched near the gravity
+        network's estimate) they give the roll and bound the pitch, and with `pitch_from_lines`
+        (a focal length the user knows) give the pitch too (`gravity.with_scene_vertical`);
+        `last_scene_vertical` says what they gave. The user's `camera_tilt` still wins.
+        Without `pitch_from_lines`, the scene's horizontal edges are searched for the focal
+        length too (`scene_focal.scene_focal`, in `last_scene_focal`); with `focal_from_scene`
+        one found replaces `focal_px` for every network and sets the pitch, as a focal length the
+        user gave would. `last_focal_px` is the focal length the clip was read with."""
+        if kp.num_frames == 0:
+            raise InputError("no frames to process", kp.source or None)
+        pts = np.asarray(kp.points, dtype=np.float64)
+        if not np.all(np.isfinite(pts)):
+            raise InputError("keypoints contain NaN or Inf", kp.source or None)
+        conf = np.clip(pts[..., 2], 0.0, 1.0)
+        if not np.any(conf > 0):
+            raise InputError("no person was detected in any frame", kp.source or None)
+        if not (np.isfinite(kp.fps) and (kp.num_frames - 1) * MODEL_FPS / kp.fps < MAX_MODEL_FRAMES):
+            raise InputError(f"{kp.num_frames} frames at {kp.fps:g} fps would be more than {MAX_MODEL_FRAMES} "
+                             f"frames at the model's {MODEL_FPS:g} fps; check the frame rate", kp.source or None)
+        focal = float(focal_px) if focal_px else C.default_focal_px(kp.image_size)
+        if not (np.isfinite(focal) and focal > 0):
+            raise InputError(f"focal length must be a positive number of pixels, got {focal:g}", kp.source or None)
+        uv_m, conf_m = self._model_inputs(kp, pts[..., :2], conf, focal)
         tilt = camera_tilt or CameraTilt()
         self.last_gravity = (estimate_gravity(self.gravity, uv_m, conf_m)
                              if self.gravity is not None and estimate_up and len(tilt.given) < 2 else None)
         self.last_scene_vertical = None
+        self.last_scene_focal = None
         if estimate_up and scene_lines is not None and len(tilt.given) < 2:
             prior = self.last_gravity.up if self.last_gravity is not None else np.array([0.0, 1.0, 0.0])
-            self.last_scene_vertical = scene_vertical(scene_lines, focal, prior)
-            self.last_gravity = with_scene_vertical(self.last_gravity, self.last_scene_vertical,
-                                                    focal_known=pitch_from_lines)
+            vertical = scene_vertical(scene_lines, focal, prior)
+            if vertical.found and not pitch_from_lines:
+                # No focal length given: the scene's horizontal edges may give one. It is always
+                # looked for, to report, and used only when asked: on training subjects it
+                # lowered the gravity-aligned MPJPE but not the torso lean (bench/RESULTS.md 23).
+                self.last_scene_focal = scene_focal(scene_lines, focal, vertical.up)
+                if focal_from_scene and self.last_scene_focal.found:
+                    vertical = vertical.read_with_focal_ratio(self.last_scene_focal.ratio)
+                    pitch_from_lines = True
+                    focal = self.last_scene_focal.focal_px
+                    uv_m, conf_m = self._model_inputs(kp, pts[..., :2], conf, focal)
+            self.last_scene_vertical = vertical
+            self.last_gravity = with_scene_vertical(self.last_gravity, vertical, focal_known=pitch_from_lines)
+        self.last_focal_px = focal
         if estimate_up:
             self.last_gravity = with_known_tilt(self.last_gravity, tilt)
         view_contacts = None if self.contact_net is None else estimate_contacts(self.contact_net, uv_m, conf_m)

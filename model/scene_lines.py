@@ -32,7 +32,7 @@ hundred lines of numpy on top of OpenCV's detector.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import stats
@@ -128,16 +128,32 @@ class SceneVertical:
         pixels; another focal length f' turns its ray (x, y, z) into (x, y, z f' / f), which keeps
         the roll and scales tan(pitch) by f' / f. Widened by `PITCH_MARGIN_DEG` on each side: near
         a level view the range itself is narrower than the edges' own error."""
-        x, y, z = (float(c) for c in self.up)
-        h = math.hypot(x, y)
-        ends = [math.degrees(math.atan2(z * r, h)) for r in focal_ratio]
-        return min(ends) - PITCH_MARGIN_DEG, max(ends) + PITCH_MARGIN_DEG
+        ends = C.pitch_roll_deg(up_at_focal_ratio(self.up, np.asarray(focal_ratio, dtype=np.float64)))[0]
+        return float(ends.min()) - PITCH_MARGIN_DEG, float(ends.max()) + PITCH_MARGIN_DEG
+
+    def read_with_focal_ratio(self, ratio: float) -> "SceneVertical":
+        """The same answer for a true focal length `ratio` times the one it was read with (found
+        from the scene's horizontal edges, `model.scene_focal`): the same vanishing point, a new
+        pitch."""
+        up = up_at_focal_ratio(self.up, ratio)
+        pitch, roll = C.pitch_roll_deg(up)
+        return replace(self, up=up, pitch_deg=float(pitch), roll_deg=float(roll))
 
     def summary(self) -> str:
         if self.found:
             return (f"{self.edges} vertical edges in {self.frames_used} of {self.frames_read} frames "
                     f"(agreeing within {self.spread_deg:.1f}°)")
         return f"not used: {self.why_not}"
+
+
+def up_at_focal_ratio(up_read: np.ndarray, ratio: np.ndarray | float) -> np.ndarray:
+    """Unit directions `(..., 3)`: a direction `up_read (3,)` found with one focal length, seen
+    by a camera whose true focal length is `ratio (...)` times it. Both put the same pixel at
+    f (x, y) / (-z), so (x, y, z) read with f0 is (x, y, z r) at r f0; the roll stays, tan(pitch)
+    scales by r."""
+    r = np.asarray(ratio, dtype=np.float64)[..., None]
+    u = np.asarray(up_read, dtype=np.float64) * np.concatenate([np.ones_like(r), np.ones_like(r), r], axis=-1)
+    return u / np.linalg.norm(u, axis=-1, keepdims=True)
 
 
 def plane_normals(ends_uv: np.ndarray) -> np.ndarray:

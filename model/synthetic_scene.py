@@ -71,13 +71,15 @@ def _project_segment(cam: SceneCamera, a: np.ndarray, b: np.ndarray, samples: in
 
 def scene_segments(cam: SceneCamera, rng: np.random.Generator, verticals: int = 12, horizontals: int = 12,
                    clutter: int = 20, noise_px: float = 0.5, min_length_px: float = 30.0,
-                   frame: int = 0) -> LineSegments:
+                   frame: int = 0, sloped: int = 0, slope_deg: float = 30.0) -> LineSegments:
     """Edges of a random scene seen by `cam`: `verticals` posts through points seen
     1-12 m away
     (reaching 0.2-1.5 m below them, not under the floor, and above), `horizontals` edges
     0.5-3 m long along the world X and Z axes through such points, and
-    `clutter` image segments at random angles (foliage, shadows, the performer's clothes), each
-    end moved by Gaussian `noise_px`. Only edges at least `min_length_px` long are kept."""
+    `clutter` image segments at random angles (foliage, shadows, the performer's clothes), and
+    `sloped` edges 1-3 m long rising at `slope_deg` along the world X axis (a roof line, a stair
+    rail: parallel, but not horizontal), each end moved by Gaussian `noise_px`. Only edges at
+    least `min_length_px` long are kept."""
     r, centre = cam.rotation(), np.array([0.0, cam.height_m, 0.0])
     w, h = cam.image_size
     ends = []
@@ -116,6 +118,15 @@ def scene_segments(cam: SceneCamera, rng: np.random.Generator, verticals: int = 
         c = rng.uniform(d, np.array([w - 1, h - 1]) - d)  # the whole edge inside the image
         d = np.array([np.cos(ang), np.sin(ang)]) * half
         ends.append(np.stack([c - d, c + d]))
+    rise = np.array([np.cos(np.radians(slope_deg)), np.sin(np.radians(slope_deg)), 0.0])
+    for _ in range(sloped):
+        p = point_in_view()
+        if p is None:
+            continue
+        length = rng.uniform(1.0, 3.0)
+        seg = _project_segment(cam, p - rise * length / 2, p + rise * length / 2)
+        if seg is not None:
+            ends.append(seg)
     e = np.array(ends, dtype=np.float64).reshape(-1, 2, 2)
     e = e + rng.normal(0.0, noise_px, e.shape)
     e = e[np.linalg.norm(e[:, 1] - e[:, 0], axis=-1) >= min_length_px]

@@ -42,6 +42,7 @@ def write_outputs(
     keypoints_stem: str | None = None,
     world_alignment: WorldAlignment | None = None,
     network: str = "",
+    focal: tuple[float, str] | None = None,
 ) -> tuple[Path, ...]:
     """Export `motion` to every output (and the keypoints as OpenPose JSON), all or nothing.
 
@@ -53,7 +54,7 @@ def write_outputs(
     them after the video. Returns every path written, outputs first.
     """
     return write_people_outputs([PersonOutputs(motion, tuple(outputs), keypoints, keypoints_dir, keypoints_stem,
-                                               world_alignment, network)], units)[0]
+                                               world_alignment, network, focal)], units)[0]
 
 
 @dataclass(frozen=True)
@@ -69,6 +70,9 @@ class PersonOutputs:
     # Which MotioNet lifted it (`MotionReport.network`), kept beside the world frame in the NPZ's
     # JSON as "network", because the gravity estimate chose it.
     network: str = ""
+    # The focal length in pixels the clip was read with, and where it came from ("given",
+    # "scene", "default"): "focal_px" and "focal_from" in the NPZ's JSON.
+    focal: tuple[float, str] | None = None
 
 
 def write_people_outputs(people: Sequence[PersonOutputs], units: str) -> list[tuple[Path, ...]]:
@@ -87,6 +91,8 @@ def write_people_outputs(people: Sequence[PersonOutputs], units: str) -> list[tu
                 world = None if person.world_alignment is None else person.world_alignment.to_dict()
                 if world is not None and person.network:
                     world["network"] = person.network
+                if world is not None and person.focal is not None:
+                    world["focal_px"], world["focal_from"] = round(float(person.focal[0]), 2), person.focal[1]
                 export_motion(person.motion, stage / target.name, units=units, world=world)
                 written = sorted(stage.iterdir(), key=lambda p: (p.name != target.name, p.name))
                 moves.extend((p, target.parent / p.name) for p in written)

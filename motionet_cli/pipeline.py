@@ -48,6 +48,7 @@ if TYPE_CHECKING:  # these pull in torch / OpenCV; keep `motionet --help` fast
     from model.postprocess.planted import PlantedReport
     from model.postprocess.world import WorldAlignment
     from detectors.scene_lines import FrameKeeper
+    from model.scene_focal import SceneFocal
     from model.scene_lines import LineSegments, SceneVertical
 
 
@@ -64,6 +65,7 @@ class Predictor(Protocol):
         camera_tilt: CameraTilt | None = None,
         scene_lines: LineSegments | None = None,
         pitch_from_lines: bool = False,
+        focal_from_scene: bool = False,
     ) -> Motion: ...
 
 VIDEO_SUFFIXES: tuple[str, ...] = (".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v")
@@ -88,6 +90,9 @@ class PipelineOptions:
     scene_lines: for video, read the camera's roll from the scene's vertical edges where they
         settle it, and bound its pitch (with `focal_px`: read it) (`detectors.scene_lines`,
         `model.scene_lines`, `gravity.with_scene_vertical`); `--no-scene-lines` turns it off.
+    focal_from_scene: without `focal_px`, take the focal length from the scene's horizontal
+        edges where they give one (`model.scene_focal`, `--focal-from-scene`); it is looked for
+        and reported either way.
     """
 
     height_m: float | None = None
@@ -98,6 +103,7 @@ class PipelineOptions:
     edits: ExportEdits = ExportEdits()
     camera_tilt: CameraTilt = CameraTilt()
     scene_lines: bool = True
+    focal_from_scene: bool = False
 
 
 @dataclass(frozen=True)
@@ -164,6 +170,15 @@ class MotionReport:
     network: str = ""
     # What the scene's vertical edges said of world up (video only; None when not searched).
     scene_vertical: SceneVertical | None = None
+    # What its horizontal edges said of the focal length (None when not searched), and whether
+    # `focal_px` is theirs (`--focal-from-scene`).
+    scene_focal: SceneFocal | None = None
+    focal_from_scene: bool = False
+
+    @property
+    def focal(self) -> tuple[float, str]:
+        """(focal length in pixels, where it came from: "given", "scene" or "default")."""
+        return self.focal_px, "scene" if self.focal_from_scene else "default" if self.focal_is_default else "given"
 
 
 @dataclass(frozen=True)
@@ -277,11 +292,13 @@ def estimate_motions(
         t0 = time.perf_counter()
         motion, rescaled = _lift(kp, predictor, height_m, focal_px, reporter, estimate_up=not options.camera_space,
                                  camera_tilt=options.camera_tilt, scene_lines=scene_lines,
-                                 pitch_from_lines=not focal_default)
+                                 pitch_from_lines=not focal_default, focal_from_scene=options.focal_from_scene)
         gravity = getattr(predictor, "last_gravity", None)  # this person's, read before the next lift
-        network = getattr(predictor, "last_network", "")
-        scene = getattr(predictor, "last_scene_vertical", None)
-        lifted.append((motion, rescaled, focal_px, focal_default, _reprojection(predictor), network, scene, gravity,
+        scene = (getattr(predictor, "last_scene_vertical", None), getattr(predictor, "last_scene_focal", None))
+        used = getattr(predictor, "last_focal_px", focal_px)
+        from_scene = bool(focal_default and options.focal_from_scene and scene[1] is not None and scene[1].found)
+        lifted.append((motion, rescaled, used if from_scene else focal_px, focal_default and not from_scene,
+                       from_scene, _reprojection(predictor), getattr(predictor, "last_network", ""), scene, gravity,
                        time.perf_counter() - t0))
 
     from model.postprocess import world
@@ -299,7 +316,7 @@ def estimate_motions(
         placed, alignment = world.to_world_shared(motions, gravity=gravity)
     place_s = (time.perf_counter() - t1) / len(motions)
     out = []
-    for motion, (_, rescaled, focal_px, focal_default, reprojection, network, scene, _, net_s) in zip(
+    for motion, (_, rescaled, focal_px, focal_default, from_scene, reprojection, network, scene, _, net_s) in zip(
             placed, lifted, strict=True):
         t2 = time.perf_counter()
         from model.postprocess.feet import plant_feet
@@ -325,7 +342,9 @@ def estimate_motions(
             planted_report=feet.planted_report,
             reprojection=reprojection,
             network=network,
-            scene_vertical=scene,
+            scene_vertical=scene[0],
+            scene_focal=scene[1],
+            focal_from_scene=from_scene,
         )
         out.append((motion, report, net_s, place_s + time.perf_counter() - t2))
     if not options.camera_space:  # sliding onto the floor may have moved the first root off X = Z = 0
@@ -337,12 +356,13 @@ def estimate_motions(
 def _lift(kp: Keypoints2D, predictor: Predictor, height_m: float, focal_px: float,
           reporter: Reporter, estimate_up: bool = True,
           camera_tilt: CameraTilt | None = None, scene_lines: LineSegments | None = None,
-          pitch_from_lines: bool = False) -> tuple[Motion, bool]:
+          pitch_from_lines: bool = False, focal_from_scene: bool = False) -> tuple[Motion, bool]:
     """The network's camera-frame motion of one person, at `height_m` (and whether it had to
     be rescaled to it). estimate_up: also estimate the world up (`predictor.last_gravity`),
     which only the world frame uses; camera_tilt: the user's known angles, in its place;
     scene_lines, pitch_from_lines: the scene's edges, and whether their pitch can be trusted
-    (`Predictor.predict`)."""
+    (`Predictor.predict`); focal_from_scene: the focal length from the scene's horizontal edges,
+    where they give one."""
     T = kp.num_frames
     with reporter.stage("network", total=T) as update:
 
@@ -352,7 +372,7 @@ def _lift(kp: Keypoints2D, predictor: Predictor, height_m: float, focal_px: floa
 
         motion = predictor.predict(kp, focal_px=focal_px, height_m=height_m, progress=network_progress,
                                    estimate_up=estimate_up, camera_tilt=camera_tilt, scene_lines=scene_lines,
-                                   pitch_from_lines=pitch_from_lines)
+                                   pitch_from_lines=pitch_from_lines, focal_from_scene=focal_from_scene)
         update(T, T)
     try:  # before post-processing too: NaN would surface there as an opaque LinAlgError
         motion.check_finite()
@@ -514,7 +534,7 @@ def run_video(
     t2 = time.perf_counter()
     exported, edit_report = edit_for_export(motion, options)
     outputs = write_outputs(exported, job.outputs, options.units, kp, job.keypoints_dir, job.input.stem,
-                            world_alignment=report.world_alignment, network=report.network)
+                            world_alignment=report.world_alignment, network=report.network, focal=report.focal)
     outputs += write_views(job, motion, kp, report, reporter, video=job.input)
     t3 = time.perf_counter()
 
@@ -577,7 +597,7 @@ def run_video_people(
     edited = [edit_for_export(motion, options) for motion, *_ in estimated]
     people = [PersonOutputs(exported, person_paths(job.outputs, k), kp,
                             None if job.keypoints_dir is None else job.keypoints_dir / f"person{k}",
-                            f"{job.input.stem}_person{k}", report.world_alignment, report.network)
+                            f"{job.input.stem}_person{k}", report.world_alignment, report.network, report.focal)
               for k, (kp, (exported, _), (_, report, *_)) in enumerate(zip(kps, edited, estimated, strict=True),
                                                                        start=1)]
     written = write_people_outputs(people, options.units)
@@ -634,7 +654,7 @@ def run_keypoints(
     t2 = time.perf_counter()
     exported, edit_report = edit_for_export(motion, options)
     outputs = write_outputs(exported, job.outputs, options.units, world_alignment=report.world_alignment,
-                            network=report.network)
+                            network=report.network, focal=report.focal)
     outputs += write_views(job, motion, kp, report, reporter)
     t3 = time.perf_counter()
     return PipelineResult(

@@ -22,6 +22,21 @@ _GROUND_METHODS = {
 }
 
 
+def _focal_note(r) -> str:
+    """Where the focal length came from, and what the scene's horizontal edges said of it
+    (`MotionReport.scene_focal`, searched whenever the vertical edges settled up without
+    --focal)."""
+    found = getattr(r, "scene_focal", None)
+    if getattr(r, "focal_from_scene", False):
+        return f" (from the scene's horizontal edges, ±{100 * found.log_error:.0f}%; --focal-from-scene)"
+    if not r.focal_is_default:
+        return " (--focal)"
+    if found is not None and found.found:
+        return (f" (default: image diagonal; the scene's horizontal edges give {found.focal_px:.0f} px, "
+                "which --focal-from-scene uses)")
+    return " (default: image diagonal; pass --focal if known)"
+
+
 def _camera_label(given: tuple[str, ...], from_lines: tuple[str, ...], focal_known: bool) -> str:
     """"camera (...)": where each of the pitch and roll came from: the user (--camera-pitch /
     --camera-roll), the scene's vertical edges (the pitch only with --focal; without it the
@@ -108,8 +123,7 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
     height = f"{r.height_m:.2f} m"
     height += " [yellow](default; pass --height for the real stature)[/]" if r.height_is_default else " (--height)"
     rows.append(("skeleton height", height))
-    focal = f"{r.focal_px:.0f} px"
-    focal += " (default: image diagonal; pass --focal if known)" if r.focal_is_default else " (--focal)"
+    focal = f"{r.focal_px:.0f} px" + _focal_note(r)
     rows.append(("focal length", focal))
     gravity = getattr(r.world_alignment, "gravity", None)
     given = tuple(getattr(gravity, "given", ()))  # the camera angles the user gave (--camera-pitch/-roll)
@@ -145,6 +159,9 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
         scene = getattr(r, "scene_vertical", None)
         if scene is not None:
             rows.append(("scene edges", scene.summary()))
+        found = getattr(r, "scene_focal", None)
+        if found is not None and not found.found:
+            rows.append(("focal from the scene", found.summary()))
     else:
         rows.append(("space", "camera (--camera-space)"))
     if getattr(r, "network", "") == "high-view":

@@ -35,9 +35,10 @@ class FakePredictor:
         self.raise_in_predict = raise_in_predict
 
     def predict(self, kp: Keypoints2D, focal_px=None, height_m=1.75, progress=None, estimate_up=True,
-                camera_tilt=None, scene_lines=None, pitch_from_lines=False) -> Motion:
+                camera_tilt=None, scene_lines=None, pitch_from_lines=False, focal_from_scene=False) -> Motion:
         self.calls.append({"kp": kp, "frames": kp.num_frames, "focal_px": focal_px, "height_m": height_m, "fps": kp.fps,
-                           "scene_lines": scene_lines, "pitch_from_lines": pitch_from_lines})
+                           "scene_lines": scene_lines, "pitch_from_lines": pitch_from_lines,
+                           "focal_from_scene": focal_from_scene})
         if self.raise_in_predict is not None:
             raise self.raise_in_predict
         T = kp.num_frames

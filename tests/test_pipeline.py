@@ -121,7 +121,7 @@ class FixedHeightPredictor(FakePredictor):
     """A predictor that ignores the requested height (always 1.50 m): the pipeline must rescale."""
 
     def predict(self, kp, focal_px=None, height_m=1.75, progress=None, estimate_up=True, camera_tilt=None,
-                scene_lines=None, pitch_from_lines=False):
+                scene_lines=None, pitch_from_lines=False, focal_from_scene=False):
         return super().predict(kp, focal_px=focal_px, height_m=1.5, progress=progress)
 
 
@@ -185,7 +185,7 @@ class TiltedGravityPredictor(FakePredictor):
         self.last_gravity = None
 
     def predict(self, kp, focal_px=None, height_m=1.75, progress=None, estimate_up=True, camera_tilt=None,
-                scene_lines=None, pitch_from_lines=False):
+                scene_lines=None, pitch_from_lines=False, focal_from_scene=False):
         from model.gravity import GravityEstimate
 
         tilt = np.deg2rad(self.tilts[len(self.calls)])
@@ -436,6 +436,37 @@ def test_summary_says_where_world_up_came_from():
     unused = SceneVertical(None, frames_read=8, why_not="too few vertical edges")
     rows = dict(summary_rows(_result(report=replace(report, scene_vertical=unused))))
     assert rows["scene edges"] == "not used: too few vertical edges"
+
+
+def test_summary_says_where_the_focal_length_came_from():
+    """The focal line: given, the default, the default beside what the scene's horizontal edges
+    give (and which flag uses it), or theirs; a line when they were searched and gave none. The
+    NPZ's metadata names the source as "given", "default" or "scene"."""
+    from dataclasses import replace
+
+    from model.scene_focal import SceneFocal
+
+    report = _result().report
+    rows = dict(summary_rows(_result()))
+    assert rows["focal length"] == "800 px (default: image diagonal; pass --focal if known)"
+    assert report.focal == (800.0, "default")
+    rows = dict(summary_rows(_result(report=replace(report, focal_is_default=False))))
+    assert rows["focal length"] == "800 px (--focal)"
+    assert replace(report, focal_is_default=False).focal == (800.0, "given")
+    found = SceneFocal(ratio=0.65, focal_read_px=800.0, up=np.array([0.0, 1.0, 0.0]), lines=30, frames_used=6,
+                       frames_read=8, log_error=0.012, spread=0.004)
+    rows = dict(summary_rows(_result(report=replace(report, scene_focal=found))))
+    assert rows["focal length"] == ("800 px (default: image diagonal; the scene's horizontal edges give 520 px, "
+                                    "which --focal-from-scene uses)")
+    assert "focal from the scene" not in rows
+    used = replace(report, focal_px=520.0, focal_is_default=False, focal_from_scene=True, scene_focal=found)
+    rows = dict(summary_rows(_result(report=used)))
+    assert rows["focal length"] == "520 px (from the scene's horizontal edges, ±1%; --focal-from-scene)"
+    assert used.focal == (520.0, "scene")
+    none = SceneFocal(None, 800.0, frames_read=8, why_not="no two wall directions at right angles")
+    rows = dict(summary_rows(_result(report=replace(report, scene_focal=none))))
+    assert rows["focal length"] == "800 px (default: image diagonal; pass --focal if known)"
+    assert rows["focal from the scene"] == "none: no two wall directions at right angles"
 
 
 def test_summary_says_how_far_the_feet_moved_the_depth():

@@ -239,7 +239,7 @@ def test_pipeline_stops_a_nan_motion_before_any_file(tmp_path, capsys, monkeypat
 
     class NanPredictor(FakePredictor):
         def predict(self, kp, focal_px=None, height_m=1.75, progress=None, estimate_up=True, camera_tilt=None,
-                scene_lines=None, pitch_from_lines=False):
+                scene_lines=None, pitch_from_lines=False, focal_from_scene=False):
             m = super().predict(kp, focal_px, height_m, progress)
             root = m.root_positions.copy()
             root[0, 0] = np.nan

@@ -97,7 +97,7 @@ class TruthPredictor:
         self.last_gravity = GravityEstimate.from_up(up)
 
     def predict(self, kp, focal_px=None, height_m=None, progress=None, camera_tilt=None, scene_lines=None,
-                pitch_from_lines=False):
+                pitch_from_lines=False, focal_from_scene=False):
         return self.motion
 
 

@@ -144,6 +144,15 @@ SceneLinesOpt = Annotated[
         rich_help_panel=POST_PANEL,
     ),
 ]
+FocalFromSceneOpt = Annotated[
+    bool,
+    typer.Option(
+        "--focal-from-scene",
+        help="Without --focal, take the focal length from the scene's horizontal edges (two walls at right "
+        "angles, with the vertical edges) where they give one; it is reported either way.",
+        rich_help_panel=POST_PANEL,
+    ),
+]
 RefineOpt = Annotated[
     bool,
     typer.Option(
@@ -224,7 +233,7 @@ def effective_flags(quiet: bool, debug: bool) -> tuple[bool, bool]:
 def pipeline_options(
     height: float | None, focal: float | None, units: Units, foot_ik: bool, camera_space: bool,
     edits: ExportEdits | None = None, camera_pitch: float | None = None, camera_roll: float | None = None,
-    scene_lines: bool = True,
+    scene_lines: bool = True, focal_from_scene: bool = False,
 ) -> PipelineOptions:
     """Validate the shared option values (one-line CliError) and bundle them. `edits` are
     checked here for values no clip accepts, and against the clip once its length is known."""
@@ -249,6 +258,13 @@ def pipeline_options(
             raise CliError(f"--height: {exc}") from None
     if focal is not None and not focal > 0:
         raise CliError(f"--focal must be a positive number of pixels, got {focal:g}")
+    if focal_from_scene:
+        clash = ("--focal" if focal is not None else "--no-scene-lines" if not scene_lines else
+                 "--camera-space" if camera_space else "--camera-pitch with --camera-roll" if len(tilt.given) == 2
+                 else None)
+        if clash:
+            raise CliError(f"--focal-from-scene reads the scene's edges, which {clash} leaves unread"
+                           if clash != "--focal" else "--focal-from-scene and --focal both set the focal length")
     edits = edits or ExportEdits()
     try:
         check_edits(edits)
@@ -256,7 +272,7 @@ def pipeline_options(
         raise CliError(str(exc)) from None
     return PipelineOptions(
         height_m=height, focal_px=focal, units=units.value, foot_ik=foot_ik, camera_space=camera_space,
-        edits=edits, camera_tilt=tilt, scene_lines=scene_lines,
+        edits=edits, camera_tilt=tilt, scene_lines=scene_lines, focal_from_scene=focal_from_scene,
     )
 
 

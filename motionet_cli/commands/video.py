@@ -21,6 +21,7 @@ from . import (
     OUTPUT_FPS_HELP,
     DebugOpt,
     EndOpt,
+    FocalFromSceneOpt,
     FocalOpt,
     FootIKOpt,
     HeightOpt,
@@ -163,6 +164,7 @@ def video(
     camera_pitch: CameraPitchOpt = None,
     camera_roll: CameraRollOpt = None,
     scene_lines: SceneLinesOpt = True,
+    focal_from_scene: FocalFromSceneOpt = False,
     in_place: InPlaceOpt = False,
     start: StartOpt = None,
     end: EndOpt = None,
@@ -189,7 +191,7 @@ def video(
     # Cheap checks first: option values, then inputs, then every output path.
     edits = ExportEdits(start_s=start, end_s=end, fps=fps, in_place=in_place, tpose_frame=tpose_frame)
     options = pipeline_options(height, focal, units, foot_ik, camera_space, edits, camera_pitch, camera_roll,
-                               scene_lines)
+                               scene_lines, focal_from_scene)
     every_person = person is not None and person.strip().lower() == "all"
     rank = None if every_person else parse_person(person)
     if every_person and detector is not DetectorName.blazepose:
