@@ -11,7 +11,10 @@ what reading the edges costs.
    default focal does to a phone's lens), plus how often the true pitch lies in the range the
    answer allows (`SceneVertical.pitch_range_deg`).
 2. Cost: seconds of `find_line_segments` on a real video (`--video`, e.g. the Sports2D demo),
-   several runs, with its frames sought in the file and with them kept during one reading.
+   several runs, with its frames sought in the file and with them kept during one reading, and
+   of solving its edges for up and for the focal length (`model.scene_focal`).
+Where the vertical edges answer, the focal length from the horizontal ones is scored too: how
+often it is found, its error against the true one, and the pitch error with it.
 
     python bench/bench_scene_lines.py --cameras 100 --video ../shared/data/video/sports2d_demo.mp4 \\
         --json bench/results/scene_lines.json
@@ -33,6 +36,7 @@ from detectors.scene_lines import find_line_segments  # noqa: E402
 from model import camera as C  # noqa: E402
 from model.gravity import angle_deg  # noqa: E402
 from model.keypoints import Keypoints2D  # noqa: E402
+from model.scene_focal import scene_focal  # noqa: E402
 from model.scene_lines import scene_vertical  # noqa: E402
 from model.synthetic_scene import SceneCamera, draw_scene, scene_segments  # noqa: E402
 
@@ -67,8 +71,13 @@ def accuracy(cameras: int, ratios: list[float], seed: int, verticals: int, clutt
                     row[key] = None
                     continue
                 lo, hi = sv.pitch_range_deg()
+                sf = scene_focal(found_edges, cam.focal_px * ratio, sv.up)
                 row[key] = {"up": float(angle_deg(sv.up, cam.up())), "pitch": sv.pitch_deg - cam.pitch_deg,
-                            "roll": sv.roll_deg - cam.roll_deg, "in_range": bool(lo <= cam.pitch_deg <= hi)}
+                            "roll": sv.roll_deg - cam.roll_deg, "in_range": bool(lo <= cam.pitch_deg <= hi),
+                            "focal": None if not sf.found else {
+                                "ratio_error": sf.focal_px / cam.focal_px - 1.0,
+                                "pitch": float(C.pitch_roll_deg(sf.up)[0]) - cam.pitch_deg,
+                                "up": float(angle_deg(sf.up, cam.up()))}}
             rows.append(row)
     out = {}
     for key in [f"x{r:g}" for r in [1.0] + ratios]:
@@ -83,6 +92,19 @@ def accuracy(cameras: int, ratios: list[float], seed: int, verticals: int, clutt
             "roll_error_median_deg": float(np.median(np.abs([o["roll"] for o in ok]))) if ok else None,
             "roll_error_max_deg": float(np.max(np.abs([o["roll"] for o in ok]))) if ok else None,
             "true_pitch_in_range": float(np.mean([o["in_range"] for o in ok])) if ok else None,
+        }
+        # The focal length from the horizontal edges (`model.scene_focal`), where it was found.
+        fo = [o["focal"] for o in ok if o["focal"] is not None]
+        ratio_err = np.abs([f["ratio_error"] for f in fo])
+        pitch_err = np.abs([f["pitch"] for f in fo])
+        out[key]["focal"] = {
+            "found": len(fo),
+            "ratio_error_median": float(np.median(ratio_err)) if fo else None,
+            "ratio_error_p95": float(np.percentile(ratio_err, 95)) if fo else None,
+            "ratio_error_max": float(ratio_err.max()) if fo else None,
+            "pitch_error_median_deg": float(np.median(pitch_err)) if fo else None,
+            "pitch_error_max_deg": float(pitch_err.max()) if fo else None,
+            "up_error_max_deg": float(np.max([f["up"] for f in fo])) if fo else None,
         }
     return out
 
@@ -113,7 +135,20 @@ def cost(video: Path, runs: int) -> dict:
         t2 = time.perf_counter()
         find_line_segments(video, kp, kept=keeper.kept)
         kept_s.append(time.perf_counter() - t2)
-    return {"video": str(video), "size": [info.width, info.height], "edges": count,
+    # The solving, from the edges found: the vertical vanishing point, then the focal length.
+    edges = find_line_segments(video, kp)
+    focal = C.default_focal_px((info.width, info.height))
+    solve_v, solve_f = [], []
+    for _ in range(runs):
+        t3 = time.perf_counter()
+        sv = scene_vertical(edges, focal, np.array([0.0, 1.0, 0.0]))
+        solve_v.append(time.perf_counter() - t3)
+        t4 = time.perf_counter()
+        sf = scene_focal(edges, focal, sv.up) if sv.found else None
+        solve_f.append(time.perf_counter() - t4)
+    solved = {"vertical_seconds": [round(x, 3) for x in solve_v], "focal_seconds": [round(x, 3) for x in solve_f],
+              "vertical": sv.summary(), "focal": None if sf is None else sf.summary()}
+    return {"video": str(video), "size": [info.width, info.height], "edges": count, "solve": solved,
             "seek_seconds": [round(s, 3) for s in seek], "seek_median_s": round(float(np.median(seek)), 3),
             "kept_seconds": [round(s, 3) for s in kept_s], "kept_median_s": round(float(np.median(kept_s)), 3),
             "keeping_extra_seconds": [round(s, 3) for s in keep_s]}

@@ -189,13 +189,15 @@ def _scene_edges(batch: Batch, camera_height_m: float, true_focal_px: float, see
                  clutter: int = 20):
     """Eight frames of one random scene's edges (`synthetic_scene.fixed_camera_frames`:
     `verticals` posts, 12 wall edges, `clutter` edges at random angles) seen by the batch's true
-    camera: its pitch and roll, its height above the true floor, `true_focal_px`."""
+    camera: its pitch and roll, its height above the true floor, `true_focal_px`, and walls at a
+    random azimuth to the view (a wall square to the view is the special case, not the rule)."""
     from .synthetic_scene import SceneCamera, fixed_camera_frames
 
+    rng = np.random.default_rng(seed)
     pitch, roll = (float(a) for a in C.pitch_roll_deg(batch.up[0].numpy().astype(np.float64)))
-    cam = SceneCamera(pitch, roll, 0.0, height_m=max(camera_height_m, 0.05), focal_px=true_focal_px,
-                      image_size=IMAGE_SIZE)
-    return fixed_camera_frames(cam, np.random.default_rng(seed), verticals=verticals, clutter=clutter)
+    cam = SceneCamera(pitch, roll, float(rng.uniform(0.0, 360.0)), height_m=max(camera_height_m, 0.05),
+                      focal_px=true_focal_px, image_size=IMAGE_SIZE)
+    return fixed_camera_frames(cam, rng, verticals=verticals, clutter=clutter)
 
 
 def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gravity: bool = False,
@@ -212,8 +214,11 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
     frame, 8 frames of one fixed scene, 0.5 px of noise), handed to the predictor as
     `motionet video` hands it a video's (`detectors.scene_lines`), read with the assumed focal
     length; "edges+focal": the same, and the true focal length given (`--focal`), so that the
-    edges set the pitch too; either with "@V:C": V posts and C clutter edges instead (a sparser
-    or busier scene). Seeded by `scene_seed`.
+    edges set the pitch too; "edges+scenefocal": the focal length from the scene's horizontal
+    edges where they give one (`--focal-from-scene`, `model.scene_focal`); any of them with
+    "@V:C": V posts and C clutter edges instead (a sparser or busier scene). Seeded by
+    `scene_seed`. `scene_focal_error` is the focal length the scene's edges gave over the true
+    one, minus 1 (NaN where they gave none).
     Also the ankles' heights above the floor, `feet_y` (output, scaled to the true stature) and
     `true_feet_y`, `(T, 2)` metres (right, left), for tests of what the feet do."""
     from .postprocess import world as W
@@ -238,8 +243,13 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
         if kind == "edges+focal":
             focal = true_focal
     motion = predictor.predict(kp, focal_px=focal, height_m=S.stature(true_bones), camera_tilt=tilt,
-                               scene_lines=edges, pitch_from_lines=scene.startswith("edges+focal"))
+                               scene_lines=edges, pitch_from_lines=scene.startswith("edges+focal"),
+                               focal_from_scene=scene.startswith("edges+scenefocal"))
     gravity = getattr(predictor, "last_gravity", None)
+    found_focal = getattr(predictor, "last_scene_focal", None)
+    # The focal length the scene's horizontal edges gave, over the true one, minus 1 (NaN: none).
+    focal_error = (found_focal.focal_px / true_focal - 1.0) if scene and found_focal is not None and found_focal.found \
+        else float("nan")
     if oracle_gravity:
         from .gravity import GravityEstimate
 
@@ -287,6 +297,7 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
         "feet_y": pred[:, _FEET, 1] * ratio, "true_feet_y": true_world[:, _FEET, 1],
         "network": getattr(predictor, "last_network", ""),
         "from_lines": tuple(getattr(gravity, "from_lines", ())) if gravity is not None else (),
+        "scene_focal_error": focal_error,
     }
 
 
@@ -352,7 +363,8 @@ def clip_summary(name: str, part: dict) -> dict:
             "root_error_mm": mean(part["root"]), "up_from": part["method"],
             "contact_f1_right": f1(part["said"][:, 0], part["truth"][:, 0]),
             "contact_f1_left": f1(part["said"][:, 1], part["truth"][:, 1]),
-            "network": part.get("network", ""), "from_lines": list(part.get("from_lines", ()))}
+            "network": part.get("network", ""), "from_lines": list(part.get("from_lines", ())),
+            "scene_focal_error": float(part.get("scene_focal_error", float("nan")))}
 
 
 def evaluate_world(library: MotionLibrary, predictor, clean: bool = True, seed: int = 2020,
