@@ -42,7 +42,7 @@ from scipy import optimize, stats
 
 from . import camera as C
 from .scene_lines import (LineSegments, MAX_FALSE_ALARMS, MIN_FRAME_SHARE, distinct_lines, edge_tolerance_deg,
-                          image_angle_deg, plane_normals, up_at_focal_ratio)
+                          image_angle_deg, up_at_focal_ratio)
 
 # The true focal length over the one read with: from a fish-eye-free action camera (0.35 of the
 # default image diagonal) to a 3x zoom. The grid's step is 3 %.
@@ -213,7 +213,7 @@ def focal_in_frame(ends_uv: np.ndarray, lengths_px: np.ndarray, up_read: np.ndar
         family = refitted
     if not (err <= MAX_LOG_RATIO_ERROR and RATIO_SEARCH[0] <= math.exp(x[0]) <= RATIO_SEARCH[1]):
         return None
-    groups = distinct_lines(plane_normals(ends_uv), lengths_px)
+    groups = distinct_lines(ends_uv, lengths_px)
     per_family = [np.unique(groups[family == k]).size for k in (0, 1)]
     if min(per_family) < MIN_LINES_PER_FAMILY:
         return None

@@ -55,6 +55,8 @@ MIN_FRAME_SHARE = 1.0 / 3.0  # of the frames read, this share (and at least 2) m
 ENDPOINT_NOISE_PX = 2.0  # how far an edge's ends may be off, setting its inlier tolerance
 MIN_TOLERANCE_DEG = 0.75
 SAME_LINE_DEG = 0.5  # edges whose planes are this close are one line of the image (`distinct_lines`)
+BENT_PIECE_DEG = 3.0  # pieces of one bent edge turn by at most this from each other (`distinct_lines`)
+BENT_OFFSET_PX = 3.0  # and each lies this close to the other's line (bench/RESULTS.md 24)
 RANSAC_PAIRS = 400
 # The true focal length over the assumed one, where nobody gave it: from a phone's wide lens read
 # with the default image diagonal (about 0.6) to a 1.5x zoom. The pitch the edges allow
@@ -236,11 +238,18 @@ def chance_in_plane(ends_uv: np.ndarray, direction: np.ndarray, tolerance_deg: n
     return np.mean(res <= np.asarray(tolerance_deg)[:, None], axis=1)
 
 
-def distinct_lines(normals: np.ndarray, lengths_px: np.ndarray, same_deg: float = SAME_LINE_DEG) -> np.ndarray:
-    """`(N,)` a group index per edge: edges whose planes lie within `same_deg` of each other are
-    one line of the image (the two sides of a thin pole, the pieces of one edge broken where
-    something crosses it). Greedy, longest first. The chance count needs independent lines: one
-    pole counted twice would look twice as unlikely to be chance."""
+def distinct_lines(ends_uv: np.ndarray, lengths_px: np.ndarray, same_deg: float = SAME_LINE_DEG,
+                   bend_deg: float = BENT_PIECE_DEG) -> np.ndarray:
+    """`(N,)` a group index per edge (`ends_uv (N, 2, 2)` normalised, `lengths_px (N,)`), one
+    group per line of the scene. The chance count needs independent lines: one pole counted twice
+    would look twice as unlikely to be chance. Two kinds of edges are one line:
+    - edges whose planes lie within `same_deg` of each other (the two sides of a thin pole, the
+      pieces of one edge broken where something crosses it); greedy, longest first;
+    - pieces that continue each other in the image, turned by at most `bend_deg`, each midpoint
+      within `BENT_OFFSET_PX` of the other's line: a long edge that a lens bends (barrel
+      distortion) comes out of the detector as a chain of such pieces, and counted one by one they
+      gather at a false vanishing point on their own (bench/RESULTS.md 24)."""
+    normals = plane_normals(ends_uv)
     order = np.argsort(-np.asarray(lengths_px))
     group = np.full(normals.shape[0], -1)
     reps: list[np.ndarray] = []
@@ -253,7 +262,36 @@ def distinct_lines(normals: np.ndarray, lengths_px: np.ndarray, same_deg: float 
                 continue
         group[i] = len(reps)
         reps.append(normals[i])
-    return group
+    if normals.shape[0] < 2:
+        return group
+    along = ends_uv[:, 1] - ends_uv[:, 0]
+    size = np.linalg.norm(along, axis=-1)
+    px = float(np.mean(np.asarray(lengths_px) / np.maximum(size, 1e-12)))  # pixels per normalised unit
+    along = along / np.maximum(size[:, None], 1e-12)
+    mid = ends_uv.mean(axis=1)
+    gap = (mid[None, :, :] - mid[:, None, :]) * px  # (N, N, 2) pixels: midpoint i -> midpoint j
+    cross = lambda u, v: np.abs(u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0])  # noqa: E731
+    turned = cross(along[:, None], along[None, :])  # |sin| of the angle between the pieces
+    # Each midpoint within `BENT_OFFSET_PX` of the other piece's line: a bent edge's next piece
+    # is, and a neighbouring parallel line (another post, a family converging far away) is not.
+    off_i = cross(along[:, None], gap)
+    off_j = cross(along[None, :], gap)
+    chained = (turned <= np.sin(np.radians(bend_deg))) & (off_i <= BENT_OFFSET_PX) & (off_j <= BENT_OFFSET_PX)
+    # Merge the groups that chained pieces belong to (union-find over groups).
+    parent = list(range(len(reps)))
+
+    def root(g: int) -> int:
+        while parent[g] != g:
+            parent[g] = parent[parent[g]]
+            g = parent[g]
+        return g
+
+    for i, j in zip(*np.nonzero(np.triu(chained, 1))):
+        a, b = root(int(group[i])), root(int(group[j]))
+        if a != b:
+            parent[max(a, b)] = min(a, b)
+    roots = np.array([root(int(g)) for g in group])
+    return np.unique(roots, return_inverse=True)[1]
 
 
 def false_alarms(ends_uv: np.ndarray, tolerance_deg: np.ndarray, prior: np.ndarray, inliers: int,
@@ -292,12 +330,15 @@ def vertical_in_frame(ends_uv: np.ndarray, lengths_px: np.ndarray, prior_up: np.
     if idx.size < MIN_SEGMENTS:
         return None
     tol = edge_tolerance_deg(lengths_px)
+    groups = np.full(normals.shape[0], -1)
+    groups[idx] = distinct_lines(ends_uv[idx], lengths_px[idx])
     p = lengths_px[idx] / lengths_px[idx].sum()
     first = rng.choice(idx, size=RANSAC_PAIRS, p=p)
     second = rng.choice(idx, size=RANSAC_PAIRS, p=p)
     ups = np.cross(normals[first], normals[second])
     norm = np.linalg.norm(ups, axis=-1)
-    keep = (first != second) & (norm > np.sin(np.radians(1.0)))  # planes that meet in a clear line
+    # Two lines, not two pieces of one, whose planes meet in a clear line.
+    keep = (groups[first] != groups[second]) & (norm > np.sin(np.radians(1.0)))
     if not keep.any():
         return None
     ups = ups[keep] / norm[keep, None]
@@ -321,7 +362,7 @@ def vertical_in_frame(ends_uv: np.ndarray, lengths_px: np.ndarray, prior_up: np.
         return None
     # Chance is judged on distinct lines: the candidates' (one edge each, the longest) and the
     # inliers' (groups among them).
-    groups = distinct_lines(normals[idx], lengths_px[idx])
+    groups = groups[idx]
     lines_in = np.unique(groups[inliers[idx]]).size
     first_of = np.unique(groups, return_index=True)[1]
     if lines_in < MIN_SEGMENTS or false_alarms(ends_uv[idx][first_of], tol[idx][first_of], prior, lines_in,
@@ -376,3 +417,4 @@ def scene_vertical(segments: LineSegments, focal_px: float, prior_up: np.ndarray
     pitch, roll = C.pitch_roll_deg(up)
     return SceneVertical(up=up, pitch_deg=float(pitch), roll_deg=float(roll), edges=int(used.size),
                          frames_used=len(answers), frames_read=read, spread_deg=spread)
+

@@ -163,8 +163,27 @@ def test_image_angle_and_distinct_lines():
     assert SL.image_angle_deg(toward, np.stack([up_far, up_high])).shape == (1, 2)
     f = 1469.0
     poles = np.array([[[0.2, -0.1], [0.2, 0.1]], [[0.2 + 3 / f, -0.1], [0.2 + 3 / f, 0.1]], [[-0.3, -0.1], [-0.3, 0.1]]])
-    groups = SL.distinct_lines(SL.plane_normals(poles), np.array([100.0, 90.0, 80.0]))
+    groups = SL.distinct_lines(poles, np.array([100.0, 90.0, 80.0]))
     assert groups[0] == groups[1] != groups[2]
+
+
+def test_pieces_of_a_bent_edge_are_one_line():
+    """A long edge bent by a lens comes out of the detector as a chain of pieces, each turned a
+    little from the last: one line. Two parallel posts side by side stay two, and so do two edges
+    at 10 degrees that meet end to end (a corner, not a bend)."""
+    arc = np.array([[np.sin(a), np.cos(a) - 1.0] for a in np.radians(np.arange(-6.0, 6.1, 1.5))])
+    arc = 0.6 * arc[:, ::-1] + [0.1, 0.0]  # x = 0.1 - bulge, y along the arc: a nearly vertical bent edge
+    pieces = np.stack([arc[:-1], arc[1:]], axis=1)  # (8, 2, 2), each turned 1.5 degrees from the last
+    lengths = np.full(len(pieces), 100.0)
+    assert np.unique(SL.distinct_lines(pieces, lengths)).size == 1
+    # Each piece's plane differs from its neighbour's by more than SAME_LINE_DEG: only the chain merges them.
+    n = SL.plane_normals(pieces)
+    assert np.degrees(np.arccos(np.abs(np.sum(n[:-1] * n[1:], axis=-1)))).min() > SL.SAME_LINE_DEG
+    posts = np.array([[[0.2, -0.1], [0.2, 0.1]], [[0.25, -0.1], [0.25, 0.1]]])
+    assert np.unique(SL.distinct_lines(posts, np.array([100.0, 100.0]))).size == 2
+    t = np.radians(10.0)
+    corner = np.array([[[0.0, -0.2], [0.0, 0.0]], [[0.0, 0.0], [0.2 * np.sin(t), 0.2 * np.cos(t)]]])
+    assert np.unique(SL.distinct_lines(corner, np.array([100.0, 100.0]))).size == 2
 
 
 # ------------------------------------------------------------------------------------ fusion
@@ -418,3 +437,44 @@ def test_keypoints_read_the_scene_of_their_video(tmp_path, monkeypatch, capsys):
     assert code == 2 and "none.mp4" in err and "--scene-video: no such file" in err
     main(["keypoints", str(folder), "--fps", "30", "-o", str(out)])
     assert predictor.calls[-1]["scene_lines"] is None  # no video, no edges
+
+
+def test_a_mildly_bent_scene_gives_no_far_off_up(tmp_path, monkeypatch):
+    """The first camera of `bench_scene_lines.py --distortions` (0.5 m high, looking down 31
+    degrees): drawn straight, its scene has too few vertical edges to answer. Drawn through a
+    lens with 2 % barrel distortion (`synthetic_scene.radial_distortion`, k1 = -0.02), its long
+    edges come out of the detector as chains of pieces; counted one by one (pieces not chained,
+    as before) they gather at a false vanishing point 14.4 degrees off, and as one line each
+    there is no answer (bench/RESULTS.md 24)."""
+    import cv2
+
+    from detectors.scene_lines import find_line_segments
+    from model.keypoints import Keypoints2D
+
+    rng = np.random.default_rng(0)  # the bench's first camera, scene and prior, drawn in its order
+    cam = SceneCamera(rng.uniform(-20, 60), rng.uniform(-15, 15), rng.uniform(0, 360), rng.uniform(0.5, 3.0))
+    segs = scene_segments(cam, rng, verticals=12, horizontals=12, clutter=20, noise_px=0.0)
+    prior = C.up_from_pitch_roll(cam.pitch_deg + rng.normal(0, 5), cam.roll_deg + rng.normal(0, 3))
+    found = {}
+    for k1 in (0.0, -0.02):
+        path = tmp_path / f"bent{k1:g}.avi"
+        img = draw_scene(segs, distortion_k1=k1)
+        writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, (img.shape[1], img.shape[0]))
+        for _ in range(24):
+            writer.write(img)
+        writer.release()
+        found[k1] = find_line_segments(path, Keypoints2D(np.zeros((24, 17, 3)), 30.0, cam.image_size))
+    assert not SL.scene_vertical(found[0.0], cam.focal_px, prior).found
+    assert not SL.scene_vertical(found[-0.02], cam.focal_px, prior).found
+    monkeypatch.setattr(SL, "BENT_OFFSET_PX", -1.0)  # no chains: each piece its own line
+    unchained = SL.scene_vertical(found[-0.02], cam.focal_px, prior)
+    assert unchained.found and angle_deg(unchained.up, cam.up()) > 10.0
+
+
+def test_radial_distortion_by_hand():
+    """k1 = -0.1 moves a corner 10 % of the half-diagonal toward the centre, the centre not at
+    all, and a point halfway out by 0.1 x 0.5^2 = 2.5 % of its own distance."""
+    from model.synthetic_scene import radial_distortion
+
+    px = radial_distortion(np.array([[0.0, 0.0], [640.0, 360.0], [320.0, 180.0]]), (1280, 720), -0.1)
+    np.testing.assert_allclose(px, [[64.0, 36.0], [640.0, 360.0], [328.0, 184.5]])
