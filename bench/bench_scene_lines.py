@@ -15,6 +15,8 @@ what reading the edges costs.
    of solving its edges for up and for the focal length (`model.scene_focal`).
 Where the vertical edges answer, the focal length from the horizontal ones is scored too: how
 often it is found, its error against the true one, and the pitch error with it.
+3. Lens distortion (`--distortions`): the same kind of scenes drawn through lenses with radial
+   distortion, each edge a curve, read with the true focal length.
 
     python bench/bench_scene_lines.py --cameras 100 --video ../shared/data/video/sports2d_demo.mp4 \\
         --json bench/results/scene_lines.json
@@ -109,6 +111,49 @@ def accuracy(cameras: int, ratios: list[float], seed: int, verticals: int, clutt
     return out
 
 
+def distortion(cameras: int, k1s: list[float], seed: int, verticals: int, clutter: int) -> dict:
+    """The same scenes drawn through lenses with radial distortion `k1s`
+    (`synthetic_scene.radial_distortion`; the true focal length, the prior off as in `accuracy`):
+    how often up is settled, its error, how many answers are more than 2 degrees off, and the
+    focal length from the horizontal edges."""
+    rng = np.random.default_rng(seed)
+    rows: dict[float, list[dict]] = {k1: [] for k1 in k1s}
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(cameras):
+            cam = SceneCamera(rng.uniform(-20, 60), rng.uniform(-15, 15), rng.uniform(0, 360), rng.uniform(0.5, 3.0))
+            segs = scene_segments(cam, rng, verticals=verticals, horizontals=12, clutter=clutter, noise_px=0.0)
+            prior = C.up_from_pitch_roll(cam.pitch_deg + rng.normal(0, 5), cam.roll_deg + rng.normal(0, 3))
+            for k1 in k1s:
+                path = Path(tmp) / f"scene{i}_{k1:g}.avi"
+                _video_of(draw_scene(segs, distortion_k1=k1), path)
+                found = find_line_segments(path, Keypoints2D(np.zeros((24, 17, 3)), 30.0, cam.image_size))
+                sv = scene_vertical(found, cam.focal_px, prior)
+                row: dict = {}
+                if sv.found:
+                    row = {"up": float(angle_deg(sv.up, cam.up())), "roll": abs(sv.roll_deg - cam.roll_deg)}
+                    sf = scene_focal(found, cam.focal_px, sv.up)
+                    if sf.found:
+                        row["focal"] = abs(sf.focal_px / cam.focal_px - 1.0)
+                rows[k1].append(row)
+    out = {}
+    for k1, got in rows.items():
+        up = np.array([r["up"] for r in got if r])
+        roll = np.array([r["roll"] for r in got if r])
+        focal = np.array([r["focal"] for r in got if "focal" in r])
+        out[f"k1={k1:g}"] = {
+            "answered": int(up.size), "of": len(got),
+            "up_error_median_deg": float(np.median(up)) if up.size else None,
+            "up_error_p95_deg": float(np.percentile(up, 95)) if up.size else None,
+            "up_error_max_deg": float(up.max()) if up.size else None,
+            "answers_over_2deg": int(np.sum(up > 2.0)),
+            "roll_error_max_deg": float(roll.max()) if up.size else None,
+            "focal_found": int(focal.size),
+            "focal_error_median": float(np.median(focal)) if focal.size else None,
+            "focal_error_max": float(focal.max()) if focal.size else None,
+        }
+    return out
+
+
 def cost(video: Path, runs: int) -> dict:
     """Seconds of `find_line_segments` on `video`: seeking its 8 frames in the file (as for
     `--choose-first` and `--person all`), and from frames a `FrameKeeper` kept while the video was
@@ -159,6 +204,9 @@ def main() -> None:
     ap.add_argument("--cameras", type=int, default=100)
     ap.add_argument("--focal-ratios", default="0.8,1.25,1.59",
                     help="assumed focal / true focal, comma-separated (1.59: a phone's 0.63-diagonal lens read with the default)")
+    ap.add_argument("--distortions", default=None,
+                    help="radial distortion k1 values (e.g. 0,-0.02,-0.05,-0.1,0.05): score the edges through such lenses")
+    ap.add_argument("--distortion-cameras", type=int, default=50)
     ap.add_argument("--verticals", type=int, default=12)
     ap.add_argument("--clutter", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
@@ -170,6 +218,9 @@ def main() -> None:
                "clutter": a.clutter,
                "accuracy": accuracy(a.cameras, [float(r) for r in a.focal_ratios.split(",")], a.seed, a.verticals,
                                     a.clutter)}
+    if a.distortions:
+        results["distortion"] = distortion(a.distortion_cameras, [float(k) for k in a.distortions.split(",")], a.seed,
+                                           a.verticals, a.clutter)
     if a.video is not None:
         results["cost"] = cost(a.video, a.runs)
     print(json.dumps(results, indent=1))
