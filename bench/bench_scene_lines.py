@@ -16,7 +16,8 @@ what reading the edges costs.
 Where the vertical edges answer, the focal length from the horizontal ones is scored too: how
 often it is found, its error against the true one, and the pitch error with it.
 3. Lens distortion (`--distortions`): the same kind of scenes drawn through lenses with radial
-   distortion, each edge a curve, read with the true focal length.
+   distortion, each edge a curve, read with the true focal length; `--straighten` takes out the
+   distortion the edges show first (`model.lens_distortion`, not in the shipped path).
 
     python bench/bench_scene_lines.py --cameras 100 --video ../shared/data/video/sports2d_demo.mp4 \\
         --json bench/results/scene_lines.json
@@ -38,6 +39,7 @@ from detectors.scene_lines import find_line_segments  # noqa: E402
 from model import camera as C  # noqa: E402
 from model.gravity import angle_deg  # noqa: E402
 from model.keypoints import Keypoints2D  # noqa: E402
+from model.lens_distortion import straightened  # noqa: E402
 from model.scene_focal import scene_focal  # noqa: E402
 from model.scene_lines import scene_vertical  # noqa: E402
 from model.synthetic_scene import SceneCamera, draw_scene, scene_segments  # noqa: E402
@@ -111,11 +113,13 @@ def accuracy(cameras: int, ratios: list[float], seed: int, verticals: int, clutt
     return out
 
 
-def distortion(cameras: int, k1s: list[float], seed: int, verticals: int, clutter: int) -> dict:
+def distortion(cameras: int, k1s: list[float], seed: int, verticals: int, clutter: int,
+               straighten: bool = False) -> dict:
     """The same scenes drawn through lenses with radial distortion `k1s`
-    (`synthetic_scene.radial_distortion`; the true focal length, the prior off as in `accuracy`):
-    how often up is settled, its error, how many answers are more than 2 degrees off, and the
-    focal length from the horizontal edges."""
+    (`lens_distortion.distort`; the true focal length, the prior off as in `accuracy`):
+    how often up is settled, its error, how many answers are more than 2 degrees off, the focal
+    length from the horizontal edges; with `straighten`, the edges are first straightened by the
+    distortion they show (`lens_distortion.straightened`, explored and not adopted: RESULTS 24)."""
     rng = np.random.default_rng(seed)
     rows: dict[float, list[dict]] = {k1: [] for k1 in k1s}
     with tempfile.TemporaryDirectory() as tmp:
@@ -127,19 +131,22 @@ def distortion(cameras: int, k1s: list[float], seed: int, verticals: int, clutte
                 path = Path(tmp) / f"scene{i}_{k1:g}.avi"
                 _video_of(draw_scene(segs, distortion_k1=k1), path)
                 found = find_line_segments(path, Keypoints2D(np.zeros((24, 17, 3)), 30.0, cam.image_size))
+                if straighten:
+                    found, lens = straightened(found)
                 sv = scene_vertical(found, cam.focal_px, prior)
-                row: dict = {}
+                row: dict = {"k1": lens.k1 if straighten else 0.0}
                 if sv.found:
-                    row = {"up": float(angle_deg(sv.up, cam.up())), "roll": abs(sv.roll_deg - cam.roll_deg)}
+                    row.update(up=float(angle_deg(sv.up, cam.up())), roll=abs(sv.roll_deg - cam.roll_deg))
                     sf = scene_focal(found, cam.focal_px, sv.up)
                     if sf.found:
                         row["focal"] = abs(sf.focal_px / cam.focal_px - 1.0)
                 rows[k1].append(row)
     out = {}
     for k1, got in rows.items():
-        up = np.array([r["up"] for r in got if r])
-        roll = np.array([r["roll"] for r in got if r])
+        up = np.array([r["up"] for r in got if "up" in r])
+        roll = np.array([r["roll"] for r in got if "up" in r])
         focal = np.array([r["focal"] for r in got if "focal" in r])
+        k1_found = np.array([r["k1"] for r in got])
         out[f"k1={k1:g}"] = {
             "answered": int(up.size), "of": len(got),
             "up_error_median_deg": float(np.median(up)) if up.size else None,
@@ -150,6 +157,7 @@ def distortion(cameras: int, k1s: list[float], seed: int, verticals: int, clutte
             "focal_found": int(focal.size),
             "focal_error_median": float(np.median(focal)) if focal.size else None,
             "focal_error_max": float(focal.max()) if focal.size else None,
+            "k1_found_median": float(np.median(k1_found)), "k1_found_nonzero": int(np.sum(k1_found != 0.0)),
         }
     return out
 
@@ -180,18 +188,24 @@ def cost(video: Path, runs: int) -> dict:
         t2 = time.perf_counter()
         find_line_segments(video, kp, kept=keeper.kept)
         kept_s.append(time.perf_counter() - t2)
-    # The solving, from the edges found: the vertical vanishing point, then the focal length.
+    # The solving, from the edges found: the lens distortion, the vertical vanishing point, then
+    # the focal length.
     edges = find_line_segments(video, kp)
     focal = C.default_focal_px((info.width, info.height))
-    solve_v, solve_f = [], []
+    solve_v, solve_f, solve_d = [], [], []
     for _ in range(runs):
+        t5 = time.perf_counter()
+        _, lens = straightened(edges)  # measured for RESULTS 24; the shipped path does not run it
+        solve_d.append(time.perf_counter() - t5)
+        straight = edges
         t3 = time.perf_counter()
-        sv = scene_vertical(edges, focal, np.array([0.0, 1.0, 0.0]))
+        sv = scene_vertical(straight, focal, np.array([0.0, 1.0, 0.0]))
         solve_v.append(time.perf_counter() - t3)
         t4 = time.perf_counter()
-        sf = scene_focal(edges, focal, sv.up) if sv.found else None
+        sf = scene_focal(straight, focal, sv.up) if sv.found else None
         solve_f.append(time.perf_counter() - t4)
-    solved = {"vertical_seconds": [round(x, 3) for x in solve_v], "focal_seconds": [round(x, 3) for x in solve_f],
+    solved = {"distortion_seconds": [round(x, 3) for x in solve_d], "distortion_k1": lens.k1, "chains": lens.chains,
+              "vertical_seconds": [round(x, 3) for x in solve_v], "focal_seconds": [round(x, 3) for x in solve_f],
               "vertical": sv.summary(), "focal": None if sf is None else sf.summary()}
     return {"video": str(video), "size": [info.width, info.height], "edges": count, "solve": solved,
             "seek_seconds": [round(s, 3) for s in seek], "seek_median_s": round(float(np.median(seek)), 3),
@@ -207,6 +221,8 @@ def main() -> None:
     ap.add_argument("--distortions", default=None,
                     help="radial distortion k1 values (e.g. 0,-0.02,-0.05,-0.1,0.05): score the edges through such lenses")
     ap.add_argument("--distortion-cameras", type=int, default=50)
+    ap.add_argument("--straighten", action="store_true",
+                    help="take out the distortion the edges show first (lens_distortion.straightened; not shipped)")
     ap.add_argument("--verticals", type=int, default=12)
     ap.add_argument("--clutter", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
@@ -220,7 +236,7 @@ def main() -> None:
                                     a.clutter)}
     if a.distortions:
         results["distortion"] = distortion(a.distortion_cameras, [float(k) for k in a.distortions.split(",")], a.seed,
-                                           a.verticals, a.clutter)
+                                           a.verticals, a.clutter, straighten=a.straighten)
     if a.video is not None:
         results["cost"] = cost(a.video, a.runs)
     print(json.dumps(results, indent=1))

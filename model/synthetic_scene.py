@@ -18,6 +18,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from . import camera as C
+from .lens_distortion import distort
 from .scene_lines import LineSegments
 
 
@@ -150,23 +151,12 @@ def merge(parts: list[LineSegments]) -> LineSegments:
                         frames_read=sum(p.frames_read for p in parts))
 
 
-def radial_distortion(px: np.ndarray, image_size: tuple[int, int], k1: float) -> np.ndarray:
-    """Pixels `(..., 2)` seen through a lens with one-term radial distortion about the image
-    centre: r' = r (1 + k1 r^2), r in half-diagonals. k1 < 0 is barrel distortion (wide-angle and
-    action cameras; a corner moves k1 x 100 % of the half-diagonal inward), k1 > 0 pincushion."""
-    w, h = image_size
-    centre = np.array([w / 2.0, h / 2.0])
-    half = float(np.hypot(w, h)) / 2.0
-    d = (np.asarray(px, dtype=np.float64) - centre) / half
-    return centre + d * (1.0 + k1 * np.sum(d * d, axis=-1, keepdims=True)) * half
-
-
 def draw_scene(segments: LineSegments, background: int = 90, thickness: int = 3,
                distortion_k1: float = 0.0) -> np.ndarray:
     """A BGR `uint8` image `(h, w, 3)` of the edges, dark on a flat grey, antialiased (for
     `detectors.scene_lines`, whose detector finds each drawn stroke's two sides); with
     `distortion_k1`, each edge drawn as the curve a distorting lens makes of it
-    (`radial_distortion`)."""
+    (`lens_distortion.distort`)."""
     import cv2
 
     w, h = segments.image_size
@@ -178,6 +168,6 @@ def draw_scene(segments: LineSegments, background: int = 90, thickness: int = 3,
         return img
     t = np.linspace(0.0, 1.0, 48)[None, :, None]
     a, b = segments.endpoints[:, :1], segments.endpoints[:, 1:]
-    curves = radial_distortion(a + t * (b - a), segments.image_size, distortion_k1)  # (N, 48, 2)
+    curves = distort(a + t * (b - a), segments.image_size, distortion_k1)  # (N, 48, 2)
     cv2.polylines(img, list(np.round(curves).astype(np.int32)), False, (230, 230, 230), thickness, cv2.LINE_AA)
     return img

@@ -442,7 +442,7 @@ def test_keypoints_read_the_scene_of_their_video(tmp_path, monkeypatch, capsys):
 def test_a_mildly_bent_scene_gives_no_far_off_up(tmp_path, monkeypatch):
     """The first camera of `bench_scene_lines.py --distortions` (0.5 m high, looking down 31
     degrees): drawn straight, its scene has too few vertical edges to answer. Drawn through a
-    lens with 2 % barrel distortion (`synthetic_scene.radial_distortion`, k1 = -0.02), its long
+    lens with 2 % barrel distortion (`lens_distortion.distort`, k1 = -0.02), its long
     edges come out of the detector as chains of pieces; counted one by one (pieces not chained,
     as before) they gather at a false vanishing point 14.4 degrees off, and as one line each
     there is no answer (bench/RESULTS.md 24)."""
@@ -473,8 +473,11 @@ def test_a_mildly_bent_scene_gives_no_far_off_up(tmp_path, monkeypatch):
 
 def test_radial_distortion_by_hand():
     """k1 = -0.1 moves a corner 10 % of the half-diagonal toward the centre, the centre not at
-    all, and a point halfway out by 0.1 x 0.5^2 = 2.5 % of its own distance."""
-    from model.synthetic_scene import radial_distortion
+    all, and a point halfway out by 0.1 x 0.5^2 = 2.5 % of its own distance; `undistort` takes
+    it back."""
+    from model.lens_distortion import distort, undistort
 
-    px = radial_distortion(np.array([[0.0, 0.0], [640.0, 360.0], [320.0, 180.0]]), (1280, 720), -0.1)
-    np.testing.assert_allclose(px, [[64.0, 36.0], [640.0, 360.0], [328.0, 184.5]])
+    px = np.array([[0.0, 0.0], [640.0, 360.0], [320.0, 180.0]])
+    bent = distort(px, (1280, 720), -0.1)
+    np.testing.assert_allclose(bent, [[64.0, 36.0], [640.0, 360.0], [328.0, 184.5]])
+    np.testing.assert_allclose(undistort(bent, (1280, 720), -0.1), px, atol=1e-3)
