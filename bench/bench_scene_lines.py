@@ -42,16 +42,7 @@ from model.keypoints import Keypoints2D  # noqa: E402
 from model.lens_distortion import straightened  # noqa: E402
 from model.scene_focal import scene_focal  # noqa: E402
 from model.scene_lines import scene_vertical  # noqa: E402
-from model.synthetic_scene import SceneCamera, draw_scene, scene_segments  # noqa: E402
-
-
-def _video_of(img: np.ndarray, path: Path, frames: int = 24) -> None:
-    import cv2
-
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, (img.shape[1], img.shape[0]))
-    for _ in range(frames):
-        writer.write(img)
-    writer.release()
+from model.synthetic_scene import SceneCamera, draw_scene, scene_segments, write_scene_video  # noqa: E402
 
 
 def accuracy(cameras: int, ratios: list[float], seed: int, verticals: int, clutter: int) -> dict:
@@ -62,7 +53,7 @@ def accuracy(cameras: int, ratios: list[float], seed: int, verticals: int, clutt
             cam = SceneCamera(rng.uniform(-20, 60), rng.uniform(-15, 15), rng.uniform(0, 360), rng.uniform(0.5, 3.0))
             segs = scene_segments(cam, rng, verticals=verticals, horizontals=12, clutter=clutter, noise_px=0.0)
             path = Path(tmp) / f"scene{i}.avi"
-            _video_of(draw_scene(segs), path)
+            write_scene_video(draw_scene(segs), path)
             kp = Keypoints2D(np.zeros((24, 17, 3)), 30.0, cam.image_size)
             found_edges = find_line_segments(path, kp)
             prior = C.up_from_pitch_roll(cam.pitch_deg + rng.normal(0, 5), cam.roll_deg + rng.normal(0, 3))
@@ -129,7 +120,7 @@ def distortion(cameras: int, k1s: list[float], seed: int, verticals: int, clutte
             prior = C.up_from_pitch_roll(cam.pitch_deg + rng.normal(0, 5), cam.roll_deg + rng.normal(0, 3))
             for k1 in k1s:
                 path = Path(tmp) / f"scene{i}_{k1:g}.avi"
-                _video_of(draw_scene(segs, distortion_k1=k1), path)
+                write_scene_video(draw_scene(segs, distortion_k1=k1), path)
                 found = find_line_segments(path, Keypoints2D(np.zeros((24, 17, 3)), 30.0, cam.image_size))
                 if straighten:
                     found, lens = straightened(found)

@@ -171,3 +171,14 @@ def draw_scene(segments: LineSegments, background: int = 90, thickness: int = 3,
     curves = distort(a + t * (b - a), segments.image_size, distortion_k1)  # (N, 48, 2)
     cv2.polylines(img, list(np.round(curves).astype(np.int32)), False, (230, 230, 230), thickness, cv2.LINE_AA)
     return img
+
+
+def write_scene_video(image: np.ndarray, path, frames: int = 24, fps: float = 30.0) -> None:
+    """`frames` copies of a BGR `image` (`draw_scene`) as an MJPG video at `path`: a still
+    camera's clip for the detector's whole path (`detectors.scene_lines.find_line_segments`)."""
+    import cv2
+
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, (image.shape[1], image.shape[0]))
+    for _ in range(frames):
+        writer.write(image)
+    writer.release()

@@ -12,22 +12,16 @@ from model import camera as C
 from model import lens_distortion as LD
 from model import scene_lines as SL
 from model.gravity import angle_deg
-from model.synthetic_scene import SceneCamera, draw_scene, scene_segments
+from model.synthetic_scene import SceneCamera, draw_scene, scene_segments, write_scene_video
 
 
 def _read(tmp_path, segs, k1: float) -> SL.LineSegments:
     """The edges the shipped detector finds in 24 frames of `segs` drawn through a lens `k1`."""
-    import cv2
-
     from detectors.scene_lines import find_line_segments
     from model.keypoints import Keypoints2D
 
     path = tmp_path / f"lens{k1:g}.avi"
-    img = draw_scene(segs, distortion_k1=k1)
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, (img.shape[1], img.shape[0]))
-    for _ in range(24):
-        writer.write(img)
-    writer.release()
+    write_scene_video(draw_scene(segs, distortion_k1=k1), path)
     return find_line_segments(path, Keypoints2D(np.zeros((24, 17, 3)), 30.0, segs.image_size))
 
 

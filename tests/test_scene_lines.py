@@ -446,10 +446,9 @@ def test_a_mildly_bent_scene_gives_no_far_off_up(tmp_path, monkeypatch):
     edges come out of the detector as chains of pieces; counted one by one (pieces not chained,
     as before) they gather at a false vanishing point 14.4 degrees off, and as one line each
     there is no answer (bench/RESULTS.md 24)."""
-    import cv2
-
     from detectors.scene_lines import find_line_segments
     from model.keypoints import Keypoints2D
+    from model.synthetic_scene import write_scene_video
 
     rng = np.random.default_rng(0)  # the bench's first camera, scene and prior, drawn in its order
     cam = SceneCamera(rng.uniform(-20, 60), rng.uniform(-15, 15), rng.uniform(0, 360), rng.uniform(0.5, 3.0))
@@ -458,11 +457,7 @@ def test_a_mildly_bent_scene_gives_no_far_off_up(tmp_path, monkeypatch):
     found = {}
     for k1 in (0.0, -0.02):
         path = tmp_path / f"bent{k1:g}.avi"
-        img = draw_scene(segs, distortion_k1=k1)
-        writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, (img.shape[1], img.shape[0]))
-        for _ in range(24):
-            writer.write(img)
-        writer.release()
+        write_scene_video(draw_scene(segs, distortion_k1=k1), path)
         found[k1] = find_line_segments(path, Keypoints2D(np.zeros((24, 17, 3)), 30.0, cam.image_size))
     assert not SL.scene_vertical(found[0.0], cam.focal_px, prior).found
     assert not SL.scene_vertical(found[-0.02], cam.focal_px, prior).found
