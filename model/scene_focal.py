@@ -38,11 +38,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import optimize, stats
+from scipy import optimize, special
 
 from . import camera as C
 from .scene_lines import (LineSegments, MAX_FALSE_ALARMS, MIN_FRAME_SHARE, distinct_lines, edge_tolerance_deg,
-                          image_angle_deg, up_at_focal_ratio)
+                          image_angle_deg, toward_vanishing_points, up_at_focal_ratio)
 
 # The true focal length over the one read with: from a fish-eye-free action camera (0.35 of the
 # default image diagonal) to a 3x zoom. The grid's step is 3 %.
@@ -131,11 +131,8 @@ def _points_at(ends_uv: np.ndarray, directions: np.ndarray, tolerance_deg: np.nd
     """`(N, M)` whether each edge points, in the image, within `tolerance_deg (N,)` of the
     vanishing point of each of `directions (M, 3)`: `scene_lines.image_angle_deg` <= tolerance,
     written with squared sines (no arccos) because the grid asks it millions of times."""
-    h = np.stack([directions[:, 0], directions[:, 1], -directions[:, 2]], axis=-1)  # (M, 3)
-    mid = ends_uv.mean(axis=1)  # (N, 2)
-    along = ends_uv[:, 1] - ends_uv[:, 0]  # (N, 2)
-    to_x = h[None, :, 0] - h[None, :, 2] * mid[:, :1]  # (N, M)
-    to_y = h[None, :, 1] - h[None, :, 2] * mid[:, 1:]
+    along, to_vp = toward_vanishing_points(ends_uv, directions)  # (N, 2), (N, M, 2)
+    to_x, to_y = to_vp[..., 0], to_vp[..., 1]
     cross = along[:, :1] * to_y - along[:, 1:] * to_x
     limit = (np.sin(np.radians(tolerance_deg)) ** 2 * np.sum(along ** 2, axis=-1))[:, None]
     return cross ** 2 <= limit * (to_x ** 2 + to_y ** 2)
@@ -223,7 +220,7 @@ def focal_in_frame(ends_uv: np.ndarray, lengths_px: np.ndarray, up_read: np.ndar
     # Chance: an edge at a random angle points within tol of one of the two vanishing points with
     # chance 2 x 2 tol / 180; the grid's cells are the tests.
     p = float(np.clip(np.mean(4.0 * tol[first_of] / 180.0), 1e-9, 1.0))
-    nfa = RATIO_STEPS * azimuths.size * stats.binom.sf(lines_in - 1, lines_all, p)
+    nfa = RATIO_STEPS * azimuths.size * special.bdtrc(lines_in - 1, lines_all, p)  # P[Binomial > lines_in - 1]
     if nfa > MAX_FALSE_ALARMS:
         return None
     # Each direction alone: it must fix the ratio, and agree with the other.

@@ -35,7 +35,7 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy import stats
+from scipy import special  # bdtrc, the binomial tail: scipy.stats would add 0.3 s to every run's start
 
 from . import camera as C
 
@@ -182,14 +182,23 @@ def image_angle_deg(ends_uv: np.ndarray, direction: np.ndarray) -> np.ndarray:
     that passes near it, whatever the edge's direction, and such a point would gather edges
     from every family."""
     d = np.asarray(direction, dtype=np.float64)
-    h = np.stack([d[..., 0], d[..., 1], -d[..., 2]], axis=-1).reshape(-1, 3)  # homogeneous image points
-    mid = ends_uv.mean(axis=1)  # (N, 2)
-    to_vp = h[None, :, :2] - h[None, :, 2:3] * mid[:, None, :]  # (N, H, 2): midpoint -> vanishing point
-    along = (ends_uv[:, 1] - ends_uv[:, 0])[:, None, :]
+    along, to_vp = toward_vanishing_points(ends_uv, d.reshape(-1, 3))
+    along = along[:, None, :]
     cos = np.abs(np.sum(along * to_vp, axis=-1)) / np.maximum(
         np.linalg.norm(along, axis=-1) * np.linalg.norm(to_vp, axis=-1), 1e-300)
     angle = np.degrees(np.arccos(np.clip(cos, 0.0, 1.0)))
     return angle[:, 0] if d.ndim == 1 else angle
+
+
+def toward_vanishing_points(ends_uv: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each edge's direction `(N, 2)` (`ends_uv (N, 2, 2)`, normalised) and, for each of
+    `directions (H, 3)` (camera frame), the line from its midpoint to that direction's vanishing
+    point `(N, H, 2)`: (x, y) / -z written homogeneously, so a point at infinity (z = 0) needs no
+    special case. What `image_angle_deg` and `scene_focal` compare."""
+    h = np.stack([directions[:, 0], directions[:, 1], -directions[:, 2]], axis=-1)  # homogeneous image points
+    mid = ends_uv.mean(axis=1)  # (N, 2)
+    to_vp = h[None, :, :2] - h[None, :, 2:3] * mid[:, None, :]  # (N, H, 2): midpoint -> vanishing point
+    return ends_uv[:, 1] - ends_uv[:, 0], to_vp
 
 
 def edge_tolerance_deg(lengths_px: np.ndarray) -> np.ndarray:
@@ -308,7 +317,7 @@ def false_alarms(ends_uv: np.ndarray, tolerance_deg: np.ndarray, prior: np.ndarr
     hit = 2.0 * np.asarray(tolerance_deg) / 180.0
     candidate = chance_in_plane(ends_uv, prior, np.full(n, window_deg))
     p = float(np.clip(np.mean(np.minimum(1.0, hit / np.maximum(candidate, 1e-3))), 1e-9, 1.0))
-    return float(n * (n - 1) / 2 * stats.binom.sf(inliers - 3, n - 2, p))
+    return float(n * (n - 1) / 2 * special.bdtrc(inliers - 3, n - 2, p))  # P[Binomial(n - 2, p) > inliers - 3]
 
 
 def vertical_in_frame(ends_uv: np.ndarray, lengths_px: np.ndarray, prior_up: np.ndarray,
