@@ -16,8 +16,9 @@ what reading the edges costs.
 Where the vertical edges answer, the focal length from the horizontal ones is scored too: how
 often it is found, its error against the true one, and the pitch error with it.
 3. Lens distortion (`--distortions`): the same kind of scenes drawn through lenses with radial
-   distortion, each edge a curve, read with the true focal length; `--straighten` takes out the
-   distortion the edges show first (`model.lens_distortion`, not in the shipped path).
+   distortion, each edge a curve, read with the true focal length. Like `motionet video`, every
+   part first takes out the distortion the edges show (`model.lens_distortion`, shipped since
+   RESULTS 25); `--raw-edges` reads them as found, the path before it.
 
     python bench/bench_scene_lines.py --cameras 100 --video ../shared/data/video/sports2d_demo.mp4 \\
         --json bench/results/scene_lines.json
@@ -45,7 +46,8 @@ from model.scene_lines import scene_vertical  # noqa: E402
 from model.synthetic_scene import SceneCamera, draw_scene, scene_segments, write_scene_video  # noqa: E402
 
 
-def accuracy(cameras: int, ratios: list[float], seed: int, verticals: int, clutter: int) -> dict:
+def accuracy(cameras: int, ratios: list[float], seed: int, verticals: int, clutter: int,
+             straighten: bool = True) -> dict:
     rng = np.random.default_rng(seed)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -56,6 +58,8 @@ def accuracy(cameras: int, ratios: list[float], seed: int, verticals: int, clutt
             write_scene_video(draw_scene(segs), path)
             kp = Keypoints2D(np.zeros((24, 17, 3)), 30.0, cam.image_size)
             found_edges = find_line_segments(path, kp)
+            if straighten:
+                found_edges, _ = straightened(found_edges)
             prior = C.up_from_pitch_roll(cam.pitch_deg + rng.normal(0, 5), cam.roll_deg + rng.normal(0, 3))
             row = {"pitch": cam.pitch_deg, "roll": cam.roll_deg}
             for ratio in [1.0] + ratios:
@@ -105,12 +109,12 @@ def accuracy(cameras: int, ratios: list[float], seed: int, verticals: int, clutt
 
 
 def distortion(cameras: int, k1s: list[float], seed: int, verticals: int, clutter: int,
-               straighten: bool = False) -> dict:
+               straighten: bool = True) -> dict:
     """The same scenes drawn through lenses with radial distortion `k1s`
     (`lens_distortion.distort`; the true focal length, the prior off as in `accuracy`):
     how often up is settled, its error, how many answers are more than 2 degrees off, the focal
-    length from the horizontal edges; with `straighten`, the edges are first straightened by the
-    distortion they show (`lens_distortion.straightened`, explored and not adopted: RESULTS 24)."""
+    length from the horizontal edges; with `straighten` (the shipped path), the edges are first
+    straightened by the distortion they show (`lens_distortion.straightened`, RESULTS 24 and 25)."""
     rng = np.random.default_rng(seed)
     rows: dict[float, list[dict]] = {k1: [] for k1 in k1s}
     with tempfile.TemporaryDirectory() as tmp:
@@ -186,9 +190,8 @@ def cost(video: Path, runs: int) -> dict:
     solve_v, solve_f, solve_d = [], [], []
     for _ in range(runs):
         t5 = time.perf_counter()
-        _, lens = straightened(edges)  # measured for RESULTS 24; the shipped path does not run it
+        straight, lens = straightened(edges)
         solve_d.append(time.perf_counter() - t5)
-        straight = edges
         t3 = time.perf_counter()
         sv = scene_vertical(straight, focal, np.array([0.0, 1.0, 0.0]))
         solve_v.append(time.perf_counter() - t3)
@@ -212,8 +215,8 @@ def main() -> None:
     ap.add_argument("--distortions", default=None,
                     help="radial distortion k1 values (e.g. 0,-0.02,-0.05,-0.1,0.05): score the edges through such lenses")
     ap.add_argument("--distortion-cameras", type=int, default=50)
-    ap.add_argument("--straighten", action="store_true",
-                    help="take out the distortion the edges show first (lens_distortion.straightened; not shipped)")
+    ap.add_argument("--raw-edges", action="store_true",
+                    help="read the edges as found, without taking out the distortion they show (the path before RESULTS 25)")
     ap.add_argument("--verticals", type=int, default=12)
     ap.add_argument("--clutter", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
@@ -223,11 +226,12 @@ def main() -> None:
     a = ap.parse_args()
     results = {"cpu": cpu_name(), "cameras": a.cameras, "verticals": a.verticals,
                "clutter": a.clutter,
+               "straightened": not a.raw_edges,
                "accuracy": accuracy(a.cameras, [float(r) for r in a.focal_ratios.split(",")], a.seed, a.verticals,
-                                    a.clutter)}
+                                    a.clutter, straighten=not a.raw_edges)}
     if a.distortions:
         results["distortion"] = distortion(a.distortion_cameras, [float(k) for k in a.distortions.split(",")], a.seed,
-                                           a.verticals, a.clutter, straighten=a.straighten)
+                                           a.verticals, a.clutter, straighten=not a.raw_edges)
     if a.video is not None:
         results["cost"] = cost(a.video, a.runs)
     print(json.dumps(results, indent=1))

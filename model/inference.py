@@ -43,6 +43,7 @@ from .motion import Motion, transform_motion
 from .quaternion import np_qcontinuous
 from .network import MotioNet, fold_batch_norm, receptive_field
 from .refine import RefineConfig, RefinedMotion, refine_to_keypoints
+from .lens_distortion import LensDistortion, straightened
 from .scene_focal import SceneFocal, scene_focal
 from .scene_lines import LineSegments, SceneVertical, scene_vertical
 from .view_experts import (DEFAULT_HIGH_VIEW_WEIGHTS, DEFAULT_NETWORK, HIGH_VIEW_NETWORK, HighViewNetwork,
@@ -166,6 +167,7 @@ class Predictor:
         self.last_gravity: GravityEstimate | None = None  # the latest clip's, camera frame
         self.last_scene_vertical: SceneVertical | None = None  # what the scene's edges said, when given
         self.last_scene_focal: SceneFocal | None = None  # what their horizontal ones said of the focal length
+        self.last_lens: LensDistortion | None = None  # the lens distortion their bent ones showed
         self.last_focal_px = float("nan")  # the focal length the latest clip was read with
         self.flip_average = flip_average
         self.refine = refine
@@ -347,7 +349,9 @@ class Predictor:
         vertical ones settle world up (`scene_lines.scene_vertical`, searched near the gravity
         network's estimate) they give the roll and bound the pitch, and with `pitch_from_lines`
         (a focal length the user knows) give the pitch too (`gravity.with_scene_vertical`);
-        `last_scene_vertical` says what they gave. The user's `camera_tilt` still wins.
+        `last_scene_vertical` says what they gave. The user's `camera_tilt` still wins. The lens
+        distortion the edges show is taken out of them first (`lens_distortion.straightened`,
+        in `last_lens`).
         Without `pitch_from_lines`, the scene's horizontal edges are searched for the focal
         length too (`scene_focal.scene_focal`, in `last_scene_focal`); with `focal_from_scene`
         one found replaces `focal_px` for every network and sets the pitch, as a focal length the
@@ -372,7 +376,11 @@ class Predictor:
                              if self.gravity is not None and estimate_up and len(tilt.given) < 2 else None)
         self.last_scene_vertical = None
         self.last_scene_focal = None
+        self.last_lens = None
         if estimate_up and scene_lines is not None and len(tilt.given) < 2:
+            # A lens that bends the scene's straight edges would bend the answers too: its
+            # distortion is read from the bent edges and taken out of them first.
+            scene_lines, self.last_lens = straightened(scene_lines)
             prior = self.last_gravity.up if self.last_gravity is not None else np.array([0.0, 1.0, 0.0])
             vertical = scene_vertical(scene_lines, focal, prior)
             if vertical.found and not pitch_from_lines:

@@ -15,11 +15,14 @@ half-diagonals: k1 < 0 barrel, k1 > 0 pincushion. The estimate searches k1 on a 
 value under which the chains' pieces agree best in direction, and keeps it only when it explains
 clearly more than k1 = 0. Pure numpy.
 
-Status: `distort` draws the benchmark's scenes (`synthetic_scene.draw_scene`). The estimate is
-measured (`bench/bench_scene_lines.py --distortions ... --straighten`) and not in the shipped
-path: it took the median up error at 10 % barrel distortion from 2.3 to 0.14 degrees and never
-fired on a straight scene, but left 19 answers more than 2 degrees off where the rule written
-before its score asked for at most 15 (bench/RESULTS.md 24).
+Status: in the shipped path since 2026-12-25. `Predictor.predict` takes the distortion out of
+the scene's edges before it reads world up and the focal length from them (not out of the
+keypoints: a person near the image centre is bent far less than the scene's long edges).
+`distort` draws the benchmark's scenes (`synthetic_scene.draw_scene`). Scored on cameras that
+had not been seen before the rule was written (bench/RESULTS.md 25): at k1 = 0 nothing changed;
+answers more than 2 degrees off fell from 32 to 5 over four distorted lenses, and the median up
+error at 10 % barrel distortion from 2.1 to 0.10 degrees. An earlier rule, on the cameras the
+estimate was built on, had asked for a larger cut and failed (bench/RESULTS.md 24).
 """
 
 from __future__ import annotations
@@ -52,6 +55,12 @@ class LensDistortion:
     @property
     def found(self) -> bool:
         return self.k1 != 0.0
+
+    def summary(self) -> str:
+        """One line for the run's summary (only meaningful when `found`)."""
+        kind = "barrel" if self.k1 < 0 else "pincushion"
+        return (f"{kind} distortion k1 {self.k1:+.3f} (corners moved {100 * abs(self.k1):.1f}% of the half-diagonal), "
+                f"read from {self.chains} bent edges and taken out of them before reading up")
 
 
 def _centred(px: np.ndarray, image_size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, float]:

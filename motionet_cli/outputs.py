@@ -43,6 +43,7 @@ def write_outputs(
     world_alignment: WorldAlignment | None = None,
     network: str = "",
     focal: tuple[float, str] | None = None,
+    lens_k1: float | None = None,
 ) -> tuple[Path, ...]:
     """Export `motion` to every output (and the keypoints as OpenPose JSON), all or nothing.
 
@@ -54,7 +55,7 @@ def write_outputs(
     them after the video. Returns every path written, outputs first.
     """
     return write_people_outputs([PersonOutputs(motion, tuple(outputs), keypoints, keypoints_dir, keypoints_stem,
-                                               world_alignment, network, focal)], units)[0]
+                                               world_alignment, network, focal, lens_k1)], units)[0]
 
 
 @dataclass(frozen=True)
@@ -73,6 +74,9 @@ class PersonOutputs:
     # The focal length in pixels the clip was read with, and where it came from ("given",
     # "scene", "default"): "focal_px" and "focal_from" in the NPZ's JSON.
     focal: tuple[float, str] | None = None
+    # The radial distortion k1 the scene's edges showed (0: none found), "lens_k1" in the NPZ's
+    # JSON; None when no scene was read.
+    lens_k1: float | None = None
 
 
 def write_people_outputs(people: Sequence[PersonOutputs], units: str) -> list[tuple[Path, ...]]:
@@ -93,6 +97,8 @@ def write_people_outputs(people: Sequence[PersonOutputs], units: str) -> list[tu
                     world["network"] = person.network
                 if world is not None and person.focal is not None:
                     world["focal_px"], world["focal_from"] = round(float(person.focal[0]), 2), person.focal[1]
+                if world is not None and person.lens_k1 is not None:
+                    world["lens_k1"] = round(float(person.lens_k1), 4)
                 export_motion(person.motion, stage / target.name, units=units, world=world)
                 written = sorted(stage.iterdir(), key=lambda p: (p.name != target.name, p.name))
                 moves.extend((p, target.parent / p.name) for p in written)

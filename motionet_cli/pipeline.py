@@ -48,6 +48,7 @@ if TYPE_CHECKING:  # these pull in torch / OpenCV; keep `motionet --help` fast
     from model.postprocess.planted import PlantedReport
     from model.postprocess.world import WorldAlignment
     from detectors.scene_lines import FrameKeeper
+    from model.lens_distortion import LensDistortion
     from model.scene_focal import SceneFocal
     from model.scene_lines import LineSegments, SceneVertical
 
@@ -174,11 +175,18 @@ class MotionReport:
     # `focal_px` is theirs (`--focal-from-scene`).
     scene_focal: SceneFocal | None = None
     focal_from_scene: bool = False
+    # The lens distortion the scene's bent edges showed, taken out of them (None when not searched).
+    scene_lens: LensDistortion | None = None
 
     @property
     def focal(self) -> tuple[float, str]:
         """(focal length in pixels, where it came from: "given", "scene" or "default")."""
         return self.focal_px, "scene" if self.focal_from_scene else "default" if self.focal_is_default else "given"
+
+    @property
+    def lens_k1(self) -> float | None:
+        """The radial distortion the scene's edges showed (0.0: none clear); None when no scene was read."""
+        return None if self.scene_lens is None else float(self.scene_lens.k1)
 
 
 @dataclass(frozen=True)
@@ -294,7 +302,8 @@ def estimate_motions(
                                  camera_tilt=options.camera_tilt, scene_lines=scene_lines,
                                  pitch_from_lines=not focal_default, focal_from_scene=options.focal_from_scene)
         gravity = getattr(predictor, "last_gravity", None)  # this person's, read before the next lift
-        scene = (getattr(predictor, "last_scene_vertical", None), getattr(predictor, "last_scene_focal", None))
+        scene = (getattr(predictor, "last_scene_vertical", None), getattr(predictor, "last_scene_focal", None),
+                 getattr(predictor, "last_lens", None))
         used = getattr(predictor, "last_focal_px", focal_px)
         from_scene = bool(focal_default and options.focal_from_scene and scene[1] is not None and scene[1].found)
         lifted.append((motion, rescaled, used if from_scene else focal_px, focal_default and not from_scene,
@@ -345,6 +354,7 @@ def estimate_motions(
             scene_vertical=scene[0],
             scene_focal=scene[1],
             focal_from_scene=from_scene,
+            scene_lens=scene[2],
         )
         out.append((motion, report, net_s, place_s + time.perf_counter() - t2))
     if not options.camera_space:  # sliding onto the floor may have moved the first root off X = Z = 0
@@ -534,7 +544,8 @@ def run_video(
     t2 = time.perf_counter()
     exported, edit_report = edit_for_export(motion, options)
     outputs = write_outputs(exported, job.outputs, options.units, kp, job.keypoints_dir, job.input.stem,
-                            world_alignment=report.world_alignment, network=report.network, focal=report.focal)
+                            world_alignment=report.world_alignment, network=report.network, focal=report.focal,
+                            lens_k1=report.lens_k1)
     outputs += write_views(job, motion, kp, report, reporter, video=job.input)
     t3 = time.perf_counter()
 
@@ -597,7 +608,8 @@ def run_video_people(
     edited = [edit_for_export(motion, options) for motion, *_ in estimated]
     people = [PersonOutputs(exported, person_paths(job.outputs, k), kp,
                             None if job.keypoints_dir is None else job.keypoints_dir / f"person{k}",
-                            f"{job.input.stem}_person{k}", report.world_alignment, report.network, report.focal)
+                            f"{job.input.stem}_person{k}", report.world_alignment, report.network, report.focal,
+                            report.lens_k1)
               for k, (kp, (exported, _), (_, report, *_)) in enumerate(zip(kps, edited, estimated, strict=True),
                                                                        start=1)]
     written = write_people_outputs(people, options.units)
@@ -654,7 +666,7 @@ def run_keypoints(
     t2 = time.perf_counter()
     exported, edit_report = edit_for_export(motion, options)
     outputs = write_outputs(exported, job.outputs, options.units, world_alignment=report.world_alignment,
-                            network=report.network, focal=report.focal)
+                            network=report.network, focal=report.focal, lens_k1=report.lens_k1)
     outputs += write_views(job, motion, kp, report, reporter)
     t3 = time.perf_counter()
     return PipelineResult(

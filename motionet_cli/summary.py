@@ -156,6 +156,9 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
             if missing:  # as for --focal: the user may know better than the estimate
                 line += f" (pass {' / '.join(f'--camera-{name}' for name in missing)} if known)"
             rows.append((_camera_label(given, from_lines, not r.focal_is_default), line))
+        lens = getattr(r, "scene_lens", None)
+        if lens is not None and lens.found:
+            rows.append(("lens (from the scene's edges)", lens.summary()))
         scene = getattr(r, "scene_vertical", None)
         if scene is not None:
             rows.append(("scene edges", scene.summary()))

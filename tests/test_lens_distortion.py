@@ -1,5 +1,5 @@
 """Radial lens distortion and its estimate from the scene's own bent edges
-(`model.lens_distortion`; measured in bench/RESULTS.md 24, not in the shipped path), against
+(`model.lens_distortion`; bench/RESULTS.md 24 and 25, in the shipped path since 25), against
 scenes of known geometry drawn through a known lens
 (`model.synthetic_scene.draw_scene(distortion_k1=...)`) and read by the shipped detector."""
 
@@ -68,3 +68,43 @@ def test_too_few_bent_edges_decide_nothing():
     assert len(LD.bent_chains(two)) == 2 and not LD.estimate_distortion(two).found
     empty = SL.LineSegments(np.zeros((0, 2, 2)), np.zeros(0, int), size, 8)
     assert LD.estimate_distortion(empty) == LD.LensDistortion()
+
+
+def test_the_predictor_takes_the_lens_out_of_the_scene_before_reading_up(tmp_path, monkeypatch):
+    """`Predictor.predict` with the edges of a scene drawn through 10 % barrel distortion: it
+    reads k1 from them (`last_lens`), and up from the straightened edges comes back within
+    0.2 degrees (0.05 measured), where the bent edges read as found put it more than 0.3 off
+    (0.49). A straight scene shows
+    no lens and gives the up its edges give without the step."""
+    import torch
+
+    from model import inference as I
+    from model.gravity import GravityConfig, GravityEstimate, GravityNet
+    from model.keypoints import Keypoints2D
+    from model.network import MotioNet, NetworkConfig
+
+    torch.manual_seed(0)
+    pred = I.Predictor(MotioNet(NetworkConfig(channels=16, stages=2)).eval(), refine=None,
+                       gravity=GravityNet(GravityConfig(channels=8, dilations=(1,))))
+    rng = np.random.default_rng(7)
+    cam = SceneCamera(28.0, -6.0, 40.0, height_m=1.6)
+    segs = scene_segments(cam, rng, verticals=14, horizontals=12, clutter=20, noise_px=0.0)
+    prior = GravityEstimate.from_up(C.up_from_pitch_roll(cam.pitch_deg + 4.0, cam.roll_deg - 2.0))
+    monkeypatch.setattr(I, "estimate_gravity", lambda net, u, c: prior)
+    px = np.zeros((30, 17, 3))
+    px[..., 0], px[..., 1], px[..., 2] = 640.0 + np.linspace(-40, 60, 17), 360.0 + np.linspace(-150, 150, 17), 0.9
+    kp = Keypoints2D(px, 30.0, cam.image_size)
+
+    bent = _read(tmp_path, segs, -0.1)
+    pred.predict(kp, focal_px=cam.focal_px, scene_lines=bent, pitch_from_lines=True)
+    assert pred.last_lens.found and pred.last_lens.k1 == pytest.approx(-0.1, abs=0.01)
+    assert angle_deg(pred.last_gravity.up, cam.up()) < 0.2
+    as_found = SL.scene_vertical(bent, cam.focal_px, prior.up)
+    assert as_found.found and angle_deg(as_found.up, cam.up()) > 0.3
+
+    straight = _read(tmp_path, segs, 0.0)
+    pred.predict(kp, focal_px=cam.focal_px, scene_lines=straight, pitch_from_lines=True)
+    assert not pred.last_lens.found
+    np.testing.assert_allclose(pred.last_gravity.up, SL.scene_vertical(straight, cam.focal_px, prior.up).up)
+    pred.predict(kp, focal_px=cam.focal_px)
+    assert pred.last_lens is None

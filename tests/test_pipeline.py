@@ -265,6 +265,22 @@ def test_the_npz_json_names_the_network_beside_the_world_frame(tmp_path):
     assert "network" not in json.loads((tmp_path / "plain.json").read_text())["world"]
 
 
+def test_the_npz_json_gives_the_lens_distortion_the_scene_showed(tmp_path):
+    """Where a scene was read, the NPZ's JSON gives the radial distortion its edges showed
+    ("lens_k1", 0 when none was clear); without a scene nothing is added."""
+    import json
+
+    from model.postprocess.world import WorldAlignment
+
+    align = WorldAlignment.identity()
+    O.write_outputs(_motion(), [tmp_path / "bent.npz"], "cm", world_alignment=align, lens_k1=-0.095)
+    O.write_outputs(_motion(), [tmp_path / "straight.npz"], "cm", world_alignment=align, lens_k1=0.0)
+    O.write_outputs(_motion(), [tmp_path / "none.npz"], "cm", world_alignment=align)
+    assert json.loads((tmp_path / "bent.json").read_text())["world"]["lens_k1"] == -0.095
+    assert json.loads((tmp_path / "straight.json").read_text())["world"]["lens_k1"] == 0.0
+    assert "lens_k1" not in json.loads((tmp_path / "none.json").read_text())["world"]
+
+
 def test_write_outputs_is_all_or_nothing(tmp_path, monkeypatch):
     import motionet_cli.export as export
 
@@ -467,6 +483,30 @@ def test_summary_says_where_the_focal_length_came_from():
     rows = dict(summary_rows(_result(report=replace(report, scene_focal=none))))
     assert rows["focal length"] == "800 px (default: image diagonal; pass --focal if known)"
     assert rows["focal from the scene"] == "none: no two wall directions at right angles"
+
+
+def test_summary_names_the_lens_distortion_taken_out_of_the_scene():
+    """A lens the scene's bent edges showed gets its own line, which says what was done with
+    it; none found (k1 = 0) or no scene read: no line. `MotionReport.lens_k1` is what the NPZ
+    keeps."""
+    from dataclasses import replace
+
+    from model.lens_distortion import LensDistortion
+
+    report = _result().report
+    bent = replace(report, scene_lens=LensDistortion(k1=-0.095, chains=14, cost_share=0.2))
+    rows = dict(summary_rows(_result(report=bent)))
+    assert rows["lens (from the scene's edges)"] == (
+        "barrel distortion k1 -0.095 (corners moved 9.5% of the half-diagonal), read from 14 bent edges "
+        "and taken out of them before reading up")
+    assert bent.lens_k1 == -0.095
+    pincushion = replace(report, scene_lens=LensDistortion(k1=0.05, chains=9, cost_share=0.3))
+    assert dict(summary_rows(_result(report=pincushion)))["lens (from the scene's edges)"].startswith(
+        "pincushion distortion k1 +0.050 (corners moved 5.0%")
+    straight = replace(report, scene_lens=LensDistortion(chains=3))
+    assert "lens (from the scene's edges)" not in dict(summary_rows(_result(report=straight)))
+    assert straight.lens_k1 == 0.0 and report.lens_k1 is None
+    assert "lens (from the scene's edges)" not in dict(summary_rows(_result()))
 
 
 def test_summary_says_how_far_the_feet_moved_the_depth():
