@@ -43,7 +43,7 @@ from .motion import Motion, transform_motion
 from .quaternion import np_qcontinuous
 from .network import MotioNet, fold_batch_norm, receptive_field
 from .refine import RefineConfig, RefinedMotion, refine_to_keypoints
-from .lens_distortion import LensDistortion, straightened
+from .lens_distortion import LensDistortion, straightened, undistort
 from .scene_focal import SceneFocal, scene_focal
 from .scene_lines import LineSegments, SceneVertical, scene_vertical
 from .view_experts import (DEFAULT_HIGH_VIEW_WEIGHTS, DEFAULT_NETWORK, HIGH_VIEW_NETWORK, HighViewNetwork,
@@ -350,8 +350,9 @@ class Predictor:
         network's estimate) they give the roll and bound the pitch, and with `pitch_from_lines`
         (a focal length the user knows) give the pitch too (`gravity.with_scene_vertical`);
         `last_scene_vertical` says what they gave. The user's `camera_tilt` still wins. The lens
-        distortion the edges show is taken out of them first (`lens_distortion.straightened`,
-        in `last_lens`).
+        distortion the edges show is taken out of them and of the keypoints first
+        (`lens_distortion.straightened`, in `last_lens`), so every network reads the person as
+        a distortion-free camera would see them.
         Without `pitch_from_lines`, the scene's horizontal edges are searched for the focal
         length too (`scene_focal.scene_focal`, in `last_scene_focal`); with `focal_from_scene`
         one found replaces `focal_px` for every network and sets the pitch, as a focal length the
@@ -370,17 +371,22 @@ class Predictor:
         focal = float(focal_px) if focal_px else C.default_focal_px(kp.image_size)
         if not (np.isfinite(focal) and focal > 0):
             raise InputError(f"focal length must be a positive number of pixels, got {focal:g}", kp.source or None)
-        uv_m, conf_m = self._model_inputs(kp, pts[..., :2], conf, focal)
         tilt = camera_tilt or CameraTilt()
-        self.last_gravity = (estimate_gravity(self.gravity, uv_m, conf_m)
-                             if self.gravity is not None and estimate_up and len(tilt.given) < 2 else None)
         self.last_scene_vertical = None
         self.last_scene_focal = None
         self.last_lens = None
-        if estimate_up and scene_lines is not None and len(tilt.given) < 2:
-            # A lens that bends the scene's straight edges would bend the answers too: its
-            # distortion is read from the bent edges and taken out of them first.
+        read_scene = estimate_up and scene_lines is not None and len(tilt.given) < 2
+        xy = pts[..., :2]
+        if read_scene:
+            # A lens that bends the scene's straight edges bends the answers read from them, and
+            # the person too: the distortion the bent edges show is taken out of both first.
             scene_lines, self.last_lens = straightened(scene_lines)
+            if self.last_lens.found:
+                xy = np.where((conf > 0)[..., None], undistort(xy, kp.image_size, self.last_lens.k1), 0.0)
+        uv_m, conf_m = self._model_inputs(kp, xy, conf, focal)
+        self.last_gravity = (estimate_gravity(self.gravity, uv_m, conf_m)
+                             if self.gravity is not None and estimate_up and len(tilt.given) < 2 else None)
+        if read_scene:
             prior = self.last_gravity.up if self.last_gravity is not None else np.array([0.0, 1.0, 0.0])
             vertical = scene_vertical(scene_lines, focal, prior)
             if vertical.found and not pitch_from_lines:
@@ -392,7 +398,7 @@ class Predictor:
                     vertical = vertical.read_with_focal_ratio(self.last_scene_focal.ratio)
                     pitch_from_lines = True
                     focal = self.last_scene_focal.focal_px
-                    uv_m, conf_m = self._model_inputs(kp, pts[..., :2], conf, focal)
+                    uv_m, conf_m = self._model_inputs(kp, xy, conf, focal)
             self.last_scene_vertical = vertical
             self.last_gravity = with_scene_vertical(self.last_gravity, vertical, focal_known=pitch_from_lines)
         self.last_focal_px = focal

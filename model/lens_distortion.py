@@ -16,8 +16,8 @@ value under which the chains' pieces agree best in direction, and keeps it only 
 clearly more than k1 = 0. Pure numpy.
 
 Status: in the shipped path since 2026-12-25. `Predictor.predict` takes the distortion out of
-the scene's edges before it reads world up and the focal length from them (not out of the
-keypoints: a person near the image centre is bent far less than the scene's long edges).
+the scene's edges before it reads world up and the focal length from them, and out of the
+person's keypoints before any network reads them.
 `distort` draws the benchmark's scenes (`synthetic_scene.draw_scene`). Scored on cameras that
 had not been seen before the rule was written (bench/RESULTS.md 25): at k1 = 0 nothing changed;
 answers more than 2 degrees off fell from 32 to 5 over four distorted lenses, and the median up
@@ -40,6 +40,7 @@ MIN_CHAIN_SPAN = 0.15  # a chain must reach this far, in half-diagonals, to show
 MAX_CHAIN_COST = 1e-3  # one chain's cost is capped there: an arch or a cable cannot decide alone
 MAX_COST_SHARE = 0.5  # the best k1 must leave at most this share of k1 = 0's cost
 MIN_AGREEING = 2.0 / 3.0  # the share of chains the k1 must leave no less straight than k1 = 0 does
+MAX_RADIUS = 1.2  # half-diagonals: how far out `undistort` follows the model (a corner is at 1)
 
 
 @dataclass(frozen=True)
@@ -60,7 +61,7 @@ class LensDistortion:
         """One line for the run's summary (only meaningful when `found`)."""
         kind = "barrel" if self.k1 < 0 else "pincushion"
         return (f"{kind} distortion k1 {self.k1:+.3f} (corners moved {100 * abs(self.k1):.1f}% of the half-diagonal), "
-                f"read from {self.chains} bent edges and taken out of them before reading up")
+                f"read from {self.chains} bent edges and taken out of them and of the keypoints")
 
 
 def _centred(px: np.ndarray, image_size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, float]:
@@ -77,15 +78,25 @@ def distort(px: np.ndarray, image_size: tuple[int, int], k1: float) -> np.ndarra
     return centre + d * (1.0 + k1 * np.sum(d * d, axis=-1, keepdims=True)) * half
 
 
-def undistort(px: np.ndarray, image_size: tuple[int, int], k1: float, iterations: int = 8) -> np.ndarray:
+def undistort(px: np.ndarray, image_size: tuple[int, int], k1: float, iterations: int = 12) -> np.ndarray:
     """The inverse of `distort`: pixels `(..., 2)` of the distorted image back in the pinhole
-    image (fixed-point iteration r = r_d / (1 + k1 r^2), which converges for |k1| r^2 well below
-    1/3, as in `K1_GRID`'s range)."""
+    image. The radius solves r + k1 r^3 = r_d by Newton's method from r = r_d; the iterates
+    approach the root from one side (f is concave for k1 < 0, convex for k1 > 0), so they
+    converge wherever the root lies where f still rises.
+
+    A barrel lens folds the image beyond r_d = 2 / (3 sqrt(-3 k1)) (0.99 half-diagonals at
+    k1 = -0.15), and the one-term model says nothing far outside the frame. So beyond 90 % of
+    that fold, or beyond `MAX_RADIUS`, a point (a keypoint a detector placed far outside the
+    frame) moves by the factor a point at that radius moves by: finite and continuous."""
     d, centre, half = _centred(px, image_size)
-    u = d.copy()
+    r = np.linalg.norm(d, axis=-1, keepdims=True)
+    cap = MAX_RADIUS if k1 >= 0 else min(MAX_RADIUS, 0.9 * 2.0 / (3.0 * math.sqrt(-3.0 * k1)))
+    r_in = np.minimum(r, cap)
+    u = r_in.copy()
     for _ in range(iterations):
-        u = d / (1.0 + k1 * np.sum(u * u, axis=-1, keepdims=True))
-    return centre + u * half
+        u = u - (u + k1 * u**3 - r_in) / (1.0 + 3.0 * k1 * u * u)
+    factor = np.divide(u, r_in, out=np.ones_like(u), where=r_in > 0)
+    return centre + d * factor * half
 
 
 def undistorted(segments: LineSegments, k1: float) -> LineSegments:

@@ -144,6 +144,23 @@ def fixed_camera_frames(cam: SceneCamera, rng: np.random.Generator, frames: int 
                                np.full(base.count, k), base.image_size, 1) for k in range(frames)])
 
 
+def bent_pieces(segments: LineSegments, k1: float, piece_px: float = 60.0) -> LineSegments:
+    """What a line detector returns for `segments` seen through a lens with radial distortion
+    `k1` (`lens_distortion.distort`): each edge, now a curve, as a chain of straight pieces of
+    about `piece_px`, end to end, each piece's ends on the curve. k1 = 0: `segments` unchanged.
+    Lets a benchmark hand the predictor a bent scene without drawing and detecting it."""
+    if k1 == 0.0 or segments.count == 0:
+        return segments
+    ends, frames = [], []
+    for (a, b), f in zip(segments.endpoints, segments.frames):
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / piece_px)))
+        t = np.linspace(0.0, 1.0, n + 1)[:, None]
+        curve = distort(a + t * (b - a), segments.image_size, k1)  # (n + 1, 2)
+        ends.append(np.stack([curve[:-1], curve[1:]], axis=1))
+        frames.append(np.full(n, f))
+    return LineSegments(np.concatenate(ends), np.concatenate(frames), segments.image_size, segments.frames_read)
+
+
 def merge(parts: list[LineSegments]) -> LineSegments:
     """One `LineSegments` of several frames' (each keeps its `frames`; `frames_read` adds up)."""
     return LineSegments(endpoints=np.concatenate([p.endpoints for p in parts]),

@@ -175,12 +175,17 @@ def _true_world(batch: Batch) -> tuple[np.ndarray, float]:
     return world, float(-shift)  # the camera centre, at the camera frame's origin, moved by the shift
 
 
-def _keypoints(batch: Batch) -> tuple[Keypoints2D, float]:
-    """The batch's 2D as a detector would hand it over: pixels of IMAGE_SIZE at MODEL_FPS."""
+def _keypoints(batch: Batch, lens_k1: float = 0.0) -> tuple[Keypoints2D, float]:
+    """The batch's 2D as a detector would hand it over: pixels of IMAGE_SIZE at MODEL_FPS,
+    seen through a lens with radial distortion `lens_k1` (`lens_distortion.distort`; 0: none)."""
     focal = C.default_focal_px(IMAGE_SIZE)
     uv = batch.uv[0].numpy().astype(np.float64)
     conf = batch.confidence[0].numpy().astype(np.float64)
     px = C.normalised_to_pixels(uv, IMAGE_SIZE, focal)
+    if lens_k1:
+        from .lens_distortion import distort
+
+        px = distort(px, IMAGE_SIZE, lens_k1)
     pts = np.concatenate([np.where((conf > 0)[..., None], px, 0.0), conf[..., None]], axis=-1)
     return Keypoints2D(points=pts, fps=MODEL_FPS, image_size=IMAGE_SIZE, source="evaluation"), focal
 
@@ -216,7 +221,10 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
     length; "edges+focal": the same, and the true focal length given (`--focal`), so that the
     edges set the pitch too; "edges+scenefocal": the focal length from the scene's horizontal
     edges where they give one (`--focal-from-scene`, `model.scene_focal`); any of them with
-    "@V:C": V posts and C clutter edges instead (a sparser or busier scene). Seeded by
+    "@V:C": V posts and C clutter edges instead (a sparser or busier scene), and any of them
+    with "~K1": the camera's lens bends both the person and the scene with radial distortion K1
+    (`lens_distortion.distort`; the scene's edges as a detector's chains of pieces,
+    `synthetic_scene.bent_pieces`). Seeded by
     `scene_seed`. `scene_focal_error` is the focal length the scene's edges gave over the true
     one, minus 1 (NaN where they gave none).
     Also the ankles' heights above the floor, `feet_y` (output, scaled to the true stature) and
@@ -227,7 +235,9 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
     true_world, camera_height = _true_world(batch)
     mm = float(batch.metres_per_unit[0])
     true_bones = batch.bones[0].numpy().astype(np.float64) * mm
-    kp, focal = _keypoints(batch)
+    scene, _, lens = scene.partition("~")
+    lens_k1 = float(lens) if lens else 0.0
+    kp, focal = _keypoints(batch, lens_k1)
     from .camera_tilt import CameraTilt
 
     tilt = CameraTilt(*(float(a) for a in C.pitch_roll_deg(batch.up[0].numpy().astype(np.float64)))) if given_tilt else None
@@ -240,6 +250,10 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
         kind, _, counts = scene.partition("@")
         verticals, clutter = (int(x) for x in counts.split(":")) if counts else (12, 20)
         edges = _scene_edges(batch, camera_height, true_focal, scene_seed, verticals, clutter)
+        if lens_k1:
+            from .synthetic_scene import bent_pieces
+
+            edges = bent_pieces(edges, lens_k1)
         if kind == "edges+focal":
             focal = true_focal
     motion = predictor.predict(kp, focal_px=focal, height_m=S.stature(true_bones), camera_tilt=tilt,

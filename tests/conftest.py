@@ -44,3 +44,20 @@ def first_frames(video: Path, count: int, start: int = 0) -> list:
         return list(itertools.islice(frames, start, start + count))
     finally:
         frames.close()
+
+
+@pytest.fixture
+def network_inputs(monkeypatch) -> list:
+    """A list that receives, call by call, the normalised keypoints `(T, 17, 2)` that
+    `Predictor.predict_normalised` (every network) reads; the predictor runs as it would."""
+    from model import inference as I
+
+    seen: list = []
+    real = I.Predictor.predict_normalised
+
+    def recording(self, uv, conf, *args, **kwargs):
+        seen.append(uv.copy())
+        return real(self, uv, conf, *args, **kwargs)
+
+    monkeypatch.setattr(I.Predictor, "predict_normalised", recording)
+    return seen

@@ -498,7 +498,7 @@ def test_summary_names_the_lens_distortion_taken_out_of_the_scene():
     rows = dict(summary_rows(_result(report=bent)))
     assert rows["lens (from the scene's edges)"] == (
         "barrel distortion k1 -0.095 (corners moved 9.5% of the half-diagonal), read from 14 bent edges "
-        "and taken out of them before reading up")
+        "and taken out of them and of the keypoints")
     assert bent.lens_k1 == -0.095
     pincushion = replace(report, scene_lens=LensDistortion(k1=0.05, chains=9, cost_share=0.3))
     assert dict(summary_rows(_result(report=pincushion)))["lens (from the scene's edges)"].startswith(

@@ -159,7 +159,7 @@ def test_points_at_agrees_with_image_angle():
     assert fast.any() and not fast.all()
 
 
-def test_the_predictor_reads_with_the_scene_focal_only_when_asked(monkeypatch):
+def test_the_predictor_reads_with_the_scene_focal_only_when_asked(monkeypatch, network_inputs):
     """A scene seen from pitch 40 with a 1000 px lens, read with an assumed 1600 px: the focal
     length is looked for either way (`last_scene_focal`), but only with `focal_from_scene` does
     it replace the assumed one: then the pitch is the edges' (40, which picks the high-view
@@ -178,14 +178,7 @@ def test_the_predictor_reads_with_the_scene_focal_only_when_asked(monkeypatch):
     pred = I.Predictor(nets[0], refine=None, gravity=GravityNet(GravityConfig(channels=8, dilations=(1,))),
                        high_view=V.HighViewNetwork(nets[1]))
     monkeypatch.setattr(I, "estimate_gravity", lambda net, u, c: GravityEstimate.from_up(C.up_from_pitch_roll(30.0, 2.0)))
-    seen = []
-    real = I.Predictor.predict_normalised
-
-    def spy(self, uv, conf, *args, **kwargs):
-        seen.append(uv.copy())
-        return real(self, uv, conf, *args, **kwargs)
-
-    monkeypatch.setattr(I.Predictor, "predict_normalised", spy)
+    seen = network_inputs
     cam = SceneCamera(40.0, -3.0, yaw_deg=30.0, height_m=2.5, focal_px=1000.0, image_size=(1920, 1080))
     edges = fixed_camera_frames(cam, np.random.default_rng(1), horizontals=16)
     px = np.zeros((30, 17, 3))

@@ -228,3 +228,28 @@ def test_contact_precision_and_recall_by_hand():
     assert np.isnan(m.foot_slide_mm)  # no two consecutive contact frames to slide between
     none_said = combine([{**part, "said": np.zeros_like(said)}])
     assert np.isnan(none_said.contact_precision) and none_said.contact_recall == 0.0
+
+
+def test_a_lens_bends_the_keypoints_and_the_scene_handed_over(wide_batch):
+    """scene "edges~K1": the predictor gets the keypoints a lens with radial distortion K1 shows
+    (`lens_distortion.distort` of the straight ones) and the scene's edges as chains of pieces
+    bent by the same lens (`synthetic_scene.bent_pieces`); the person and the scene are the ones
+    "edges" hands over."""
+    from model.lens_distortion import distort, undistort
+    from model.world_eval import IMAGE_SIZE
+
+    class Recording(TruthPredictor):
+        def predict(self, kp, **kw):
+            self.calls = getattr(self, "calls", []) + [(kp, kw["scene_lines"])]
+            return self.motion
+
+    pred = Recording(wide_batch)
+    clip_world_metrics(wide_batch, pred, foot_ik=False, scene="edges", scene_seed=4)
+    clip_world_metrics(wide_batch, pred, foot_ik=False, scene="edges~-0.1", scene_seed=4)
+    (kp, edges), (bent_kp, bent_edges) = pred.calls
+    seen = kp.points[..., 2] > 0
+    np.testing.assert_allclose(bent_kp.points[..., 2], kp.points[..., 2])
+    np.testing.assert_allclose(bent_kp.points[seen][:, :2], distort(kp.points[seen][:, :2], IMAGE_SIZE, -0.1))
+    assert bent_edges.count > edges.count
+    ends = undistort(bent_edges.endpoints, IMAGE_SIZE, -0.1)
+    assert ends[:, 0].min() >= edges.endpoints[..., 0].min() - 1.0 and ends[:, 0].max() <= edges.endpoints[..., 0].max() + 1.0
