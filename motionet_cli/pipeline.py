@@ -473,7 +473,7 @@ def write_views(
         with reporter.stage(f"rendering {job.preview.name}", total=motions[0].num_frames) as update:
             stats = render_pipeline_preview(
                 job.preview, motion, kp, report.world_alignment, report.focal_px, report.world_aligned,
-                video=video, progress=update,
+                video=video, progress=update, lens_k1=report.lens_k1 or 0.0,
             )
         reporter.note(stats.summary())
         written.append(job.preview)

@@ -306,15 +306,24 @@ def test_preview_of_a_10_frame_video(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in.mp4", "preview.mp4"]
 
 
-def test_preview_camera_panel_overlays_the_keypoints():
+@pytest.mark.parametrize("lens_k1", [0.0, -0.1])
+def test_preview_camera_panel_overlays_the_keypoints(lens_k1):
     """The camera-view panel shows the 3D skeleton where the video camera saw it: for a motion
-    whose projection is exactly the keypoints, the joints land on the keypoint pixels."""
-    motion = tpose_motion(T=2, root=(0.0, 0.0, -4.0))
+    whose projection is exactly the keypoints, the joints land on the keypoint pixels. With a
+    lens the scene's edges showed (`lens_k1`), the motion was read without it and the video
+    shows it bent: the joints are drawn through the lens, onto the bent keypoints."""
+    from model.lens_distortion import distort
+
+    motion = tpose_motion(T=2, root=(0.6, 0.3, -4.0))  # toward a corner, where a lens bends most
     focal, size = 500.0, (400, 300)
     pos = motion.positions()
-    xy = normalised_to_pixels(pos[..., :2] / (-pos[..., 2:3]), size, focal)
+    pinhole = normalised_to_pixels(pos[..., :2] / (-pos[..., 2:3]), size, focal)
+    xy = distort(pinhole, size, lens_k1)
+    if lens_k1:
+        moved = np.linalg.norm(xy[0] - pinhole[0], axis=-1)
+        assert np.sum(moved > 3.0) >= 3 and moved.max() > 8.0  # the lens moves the head and an arm 3-10 px
     kp = Keypoints2D(points=np.concatenate([xy, np.ones(xy.shape[:-1] + (1,))], axis=-1), fps=30.0, image_size=size)
-    cam = CV.camera_from_alignment(np.eye(3), np.zeros(3), focal, size)
+    cam = CV.camera_from_alignment(np.eye(3), np.zeros(3), focal, size, lens_k1)
     r = preview.PreviewRenderer(scene.clip_from_motion(motion), kp, cam, floor=False)
     img = r.render(0)
     scale = 480 / 300

@@ -3,7 +3,9 @@ the world alignment) and orbit cameras looking at a point (side view, turntable)
 
 Camera frame as in `model.camera`: X right, Y up, Z toward the viewer, looking down -Z, so a
 visible point has depth d = -z > 0 and lands at px = cx + f x / d, py = cy - f y / d (image y
-grows downward), principal point at the image centre. Pure numpy, no drawing.
+grows downward), principal point at the image centre; the video's camera may bend its image
+with the radial distortion the scene's edges showed (`model.lens_distortion`), so that drawn
+joints land where the video shows them. Pure numpy, no drawing.
 """
 
 from __future__ import annotations
@@ -24,12 +26,14 @@ class ViewCamera:
     position: `(3,)` camera centre in world metres.
     focal_px: focal length in pixels.
     size: image (width, height) in pixels.
+    lens_k1: the lens's radial distortion (`lens_distortion.distort`; 0: a pure pinhole).
     """
 
     rotation: np.ndarray
     position: np.ndarray
     focal_px: float
     size: tuple[int, int]
+    lens_k1: float = 0.0
 
     def to_camera(self, points: np.ndarray) -> np.ndarray:
         """World points `(..., 3)` -> camera-frame points `(..., 3)` metres."""
@@ -50,13 +54,17 @@ class ViewCamera:
         xy = np.empty(cam.shape[:-1] + (2,))
         xy[..., 0] = 0.5 * w + self.focal_px * cam[..., 0] / d
         xy[..., 1] = 0.5 * h - self.focal_px * cam[..., 1] / d
+        if self.lens_k1:
+            from model.lens_distortion import distort
+
+            xy = distort(xy, self.size, self.lens_k1)
         return xy, depth
 
     def scaled(self, factor: float) -> "ViewCamera":
         """The same view rendered at `factor` times the resolution (focal and size scale)."""
         w, h = self.size
         return ViewCamera(self.rotation, self.position, self.focal_px * factor,
-                          (max(1, round(w * factor)), max(1, round(h * factor))))
+                          (max(1, round(w * factor)), max(1, round(h * factor))), self.lens_k1)
 
     @property
     def forward(self) -> np.ndarray:
@@ -65,12 +73,14 @@ class ViewCamera:
 
 
 def camera_from_alignment(rotation: np.ndarray, translation: np.ndarray, focal_px: float,
-                          size: tuple[int, int]) -> ViewCamera:
+                          size: tuple[int, int], lens_k1: float = 0.0) -> ViewCamera:
     """The video's camera in the world frame of `world = R @ camera + t` (the transform
     `model.postprocess.world.to_world` applied): world -> camera is R^T, and the camera centre
-    (camera-frame origin) sits at t. `rotation` `(3, 3)`, `translation` `(3,)` metres."""
+    (camera-frame origin) sits at t. `rotation` `(3, 3)`, `translation` `(3,)` metres; `lens_k1`
+    the distortion the scene's edges showed, which the motion was read without."""
     R = np.asarray(rotation, dtype=np.float64)
-    return ViewCamera(R.T.copy(), np.asarray(translation, dtype=np.float64).copy(), float(focal_px), size)
+    return ViewCamera(R.T.copy(), np.asarray(translation, dtype=np.float64).copy(), float(focal_px), size,
+                      float(lens_k1))
 
 
 def look_at(eye: np.ndarray, target: np.ndarray, focal_px: float, size: tuple[int, int],

@@ -109,7 +109,7 @@ class PreviewRenderer:
         # Keypoint pixels -> panel pixels (per axis: the even rounding may change the aspect a hair).
         self.kp_scale = np.array([self.input_size[0] / w, self.input_size[1] / h])
         self.camera = ViewCamera(camera.rotation, camera.position, camera.focal_px * self.input_size[1] / h,
-                                 self.input_size)
+                                 self.input_size, camera.lens_k1)
         self.side_size = (self.height, self.height)
         # Framed as one clip whose joints are everyone's: the side camera follows the group.
         fr = framing(self.clip if len(self.clips) == 1 else dataclasses.replace(
@@ -233,19 +233,22 @@ def render_pipeline_preview(
     world_aligned: bool,
     video: str | Path | None = None,
     progress: Callable[[int, int], None] | None = None,
+    lens_k1: float = 0.0,
 ) -> PreviewStats:
     """The pipeline's preview: `motion` (a `model.motion.Motion` after post-processing, or one
     per person for `--person all`, all in one world frame), the `keypoints` it came from (one
     per motion), the `alignment` (`model.postprocess.world.WorldAlignment`, shared by the
     people) and focal length that relate it to the video's camera, and the input `video` (None
-    for OpenPose input: keypoints on a blank canvas of the image size)."""
+    for OpenPose input: keypoints on a blank canvas of the image size). `lens_k1`: the lens
+    distortion the scene's edges showed (`MotionReport.lens_k1`), which the motion was read
+    without: the joints are drawn through it, onto the video's bent image."""
     several = isinstance(motion, (list, tuple))
     clips = [clip_from_motion(m) for m in motion] if several else clip_from_motion(motion)
     first = keypoints[0] if several else keypoints
     if alignment is None:  # camera space: world = camera frame
-        camera = camera_from_alignment(np.eye(3), np.zeros(3), focal_px, first.image_size)
+        camera = camera_from_alignment(np.eye(3), np.zeros(3), focal_px, first.image_size, lens_k1)
     else:
-        camera = camera_from_alignment(alignment.matrix(), alignment.translation, focal_px, first.image_size)
+        camera = camera_from_alignment(alignment.matrix(), alignment.translation, focal_px, first.image_size, lens_k1)
     renderer = PreviewRenderer(clips, keypoints, camera, floor=world_aligned)
     frames = None
     if video is not None:
