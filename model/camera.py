@@ -186,6 +186,14 @@ def normalised_to_pixels(uv: np.ndarray, image_size: tuple[int, int], focal_px: 
     return out
 
 
+# A phone's main camera over the image diagonal: 26 mm full-frame equivalent spans 69 degrees
+# across the frame's long side, so f = (long side / 2) / tan(34.7 deg) = 0.72 x long side, which is
+# 0.63 x the diagonal of a 16:9 frame (0.60 of a 4:3 one). Reading such footage with the default
+# diagonal costs 3-4 mm of P-MPJPE and 2 degrees of world up (bench/RESULTS.md 28), so the summary
+# suggests it.
+PHONE_MAIN_CAMERA_FOCAL_RATIO = 0.63
+
+
 def default_focal_px(image_size: tuple[int, int]) -> float:
     """A focal length for footage of unknown intrinsics: the image diagonal (a 53 degree
     diagonal field of view, about a 43 mm full-frame-equivalent lens; phone main cameras are

@@ -34,7 +34,10 @@ def _focal_note(r) -> str:
     if found is not None and found.found:
         return (f" (default: image diagonal; the scene's horizontal edges give {found.focal_px:.0f} px, "
                 "which --focal-from-scene uses)")
-    return " (default: image diagonal; pass --focal if known)"
+    from model.camera import PHONE_MAIN_CAMERA_FOCAL_RATIO
+
+    phone = PHONE_MAIN_CAMERA_FOCAL_RATIO * r.focal_px
+    return f" (default: image diagonal; pass --focal if known: a phone's main camera is about {phone:.0f} px)"
 
 
 def _camera_label(given: tuple[str, ...], from_lines: tuple[str, ...], focal_known: bool) -> str:
