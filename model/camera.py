@@ -186,12 +186,20 @@ def normalised_to_pixels(uv: np.ndarray, image_size: tuple[int, int], focal_px: 
     return out
 
 
-# A phone's main camera over the image diagonal: 26 mm full-frame equivalent spans 69 degrees
-# across the frame's long side, so f = (long side / 2) / tan(34.7 deg) = 0.72 x long side, which is
-# 0.63 x the diagonal of a 16:9 frame (0.60 of a 4:3 one). Reading such footage with the default
-# diagonal costs 3-4 mm of P-MPJPE and 2 degrees of world up (bench/RESULTS.md 28), so the summary
-# suggests it.
-PHONE_MAIN_CAMERA_FOCAL_RATIO = 0.63
+# 35 mm-equivalent focal lengths, as phone and camera makers quote them (a phone's main camera
+# "26 mm", its ultra-wide "13 mm", its 3x "77 mm"), relate the focal length to the 36 mm width of a
+# full-frame sensor; a video frame keeps the width of the 4:3 photo it is cut from, so its long
+# side is those 36 mm. A 26 mm main camera is then 0.72 x the long side, 0.63 x the diagonal of a
+# 16:9 frame: read with the default diagonal, such footage lost 3-4 mm of P-MPJPE and 2 degrees
+# of world up (bench/RESULTS.md 28), so the summary suggests it.
+FULL_FRAME_WIDTH_MM = 36.0
+PHONE_MAIN_CAMERA_MM = 26.0
+
+
+def focal_px_from_35mm(focal_mm: float, image_size: tuple[int, int]) -> float:
+    """Focal length in pixels of a lens with 35 mm-equivalent focal length `focal_mm`, for a
+    frame of `image_size` (width, height) pixels: focal_mm / 36 x the long side."""
+    return float(focal_mm) / FULL_FRAME_WIDTH_MM * float(max(image_size))
 
 
 def default_focal_px(image_size: tuple[int, int]) -> float:

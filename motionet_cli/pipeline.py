@@ -83,6 +83,7 @@ class PipelineOptions:
 
     height_m: performer's stature in metres; None -> the model's DEFAULT_HEIGHT_M.
     focal_px: focal length in pixels; None -> `model.camera.default_focal_px` (image diagonal).
+    focal_35mm: or the focal length as a 35 mm-equivalent length, converted for each clip's frame.
     units: BVH length unit, "cm" or "m" (GLB/NPZ are always metres).
     edits: trim, resampling, in place and T-pose frame, applied to every output
         (`model.motion_edit`).
@@ -98,6 +99,7 @@ class PipelineOptions:
 
     height_m: float | None = None
     focal_px: float | None = None
+    focal_35mm: float | None = None  # the focal length as a 35 mm-equivalent length (`--focal 26mm`)
     units: str = "cm"
     foot_ik: bool = True
     camera_space: bool = False
@@ -175,6 +177,8 @@ class MotionReport:
     # `focal_px` is theirs (`--focal-from-scene`).
     scene_focal: SceneFocal | None = None
     focal_from_scene: bool = False
+    # The 35 mm-equivalent length `focal_px` was given as (`--focal 26mm`), None otherwise.
+    focal_35mm: float | None = None
     # The lens distortion the scene's bent edges showed, taken out of them (None when not searched).
     scene_lens: LensDistortion | None = None
 
@@ -243,8 +247,11 @@ def resolve_height(height_m: float | None) -> tuple[float, bool]:
     return float(DEFAULT_HEIGHT_M), True
 
 
-def resolve_focal(focal_px: float | None, image_size: tuple[int, int]) -> tuple[float, bool]:
-    """(focal length in pixels, whether it is the default).
+def resolve_focal(focal_px: float | None, image_size: tuple[int, int],
+                  focal_35mm: float | None = None) -> tuple[float, bool]:
+    """(focal length in pixels, whether it is the default). `focal_35mm`: the focal length given
+    as a 35 mm-equivalent length instead (`--focal 26mm`), converted for this frame
+    (`model.camera.focal_px_from_35mm`).
 
     The default is the model's own, `model.camera.default_focal_px` (the image diagonal, a 53°
     diagonal field of view), so inference assumes the same camera that training randomised
@@ -253,6 +260,10 @@ def resolve_focal(focal_px: float | None, image_size: tuple[int, int]) -> tuple[
     """
     if focal_px is not None:
         return float(focal_px), False
+    if focal_35mm is not None:
+        from model.camera import focal_px_from_35mm
+
+        return focal_px_from_35mm(focal_35mm, image_size), False
     from model.camera import default_focal_px
 
     return float(default_focal_px(image_size)), True
@@ -296,7 +307,7 @@ def estimate_motions(
     height_m, height_default = resolve_height(options.height_m)
     lifted = []
     for kp in kps:
-        focal_px, focal_default = resolve_focal(options.focal_px, kp.image_size)
+        focal_px, focal_default = resolve_focal(options.focal_px, kp.image_size, options.focal_35mm)
         t0 = time.perf_counter()
         motion, rescaled = _lift(kp, predictor, height_m, focal_px, reporter, estimate_up=not options.camera_space,
                                  camera_tilt=options.camera_tilt, scene_lines=scene_lines,
@@ -354,6 +365,7 @@ def estimate_motions(
             scene_vertical=scene[0],
             scene_focal=scene[1],
             focal_from_scene=from_scene,
+            focal_35mm=options.focal_35mm if options.focal_px is None and not focal_default else None,
             scene_lens=scene[2],
         )
         out.append((motion, report, net_s, place_s + time.perf_counter() - t2))

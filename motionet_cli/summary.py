@@ -30,14 +30,14 @@ def _focal_note(r) -> str:
     if getattr(r, "focal_from_scene", False):
         return f" (from the scene's horizontal edges, ±{100 * found.log_error:.0f}%; --focal-from-scene)"
     if not r.focal_is_default:
-        return " (--focal)"
+        mm = getattr(r, "focal_35mm", None)
+        return " (--focal)" if mm is None else f" (--focal {mm:g}mm, 35 mm equivalent)"
     if found is not None and found.found:
         return (f" (default: image diagonal; the scene's horizontal edges give {found.focal_px:.0f} px, "
                 "which --focal-from-scene uses)")
-    from model.camera import PHONE_MAIN_CAMERA_FOCAL_RATIO
+    from model.camera import PHONE_MAIN_CAMERA_MM
 
-    phone = PHONE_MAIN_CAMERA_FOCAL_RATIO * r.focal_px
-    return f" (default: image diagonal; pass --focal if known: a phone's main camera is about {phone:.0f} px)"
+    return f" (default: image diagonal; pass --focal if known, e.g. --focal {PHONE_MAIN_CAMERA_MM:g}mm for a phone's main camera)"
 
 
 def _camera_label(given: tuple[str, ...], from_lines: tuple[str, ...], focal_known: bool) -> str:

@@ -549,6 +549,47 @@ def test_keypoints_end_to_end_with_several_outputs(tmp_path, capsys, predictor):
         assert name in stdout
 
 
+def test_focal_in_pixels_or_as_a_35mm_equivalent_length(tmp_path, capsys, predictor, monkeypatch):
+    """`--focal 26mm` is the 35 mm-equivalent length a phone maker quotes: 26 / 36 of the frame's
+    long side, in pixels, reaches the predictor, and the summary says how it was given; pixels
+    are taken as they are; anything else, or a length that is not positive, is one line and
+    exit 2. Without --focal the summary suggests the phone's value."""
+    from detectors.openpose_json import read_openpose_dir
+
+    monkeypatch.setenv("COLUMNS", "250")
+    folder = write_openpose_folder(tmp_path / "kp", 6)
+    w, h = read_openpose_dir(folder, 30).image_size
+    out = tmp_path / "o.bvh"
+    code, stdout, err = run(capsys, "keypoints", folder, "-o", out, "--fps", "30", "--focal", "26mm")
+    assert code == 0, err
+    assert predictor.calls[-1]["focal_px"] == pytest.approx(26.0 / 36.0 * max(w, h))
+    assert f"{26.0 / 36.0 * max(w, h):.0f} px (--focal 26mm, 35 mm equivalent)" in stdout
+    code, stdout, err = run(capsys, "keypoints", folder, "-o", out, "--fps", "30", "--focal", "1390")
+    assert code == 0 and predictor.calls[-1]["focal_px"] == 1390.0 and "1390 px (--focal)" in stdout
+    code, stdout, _ = run(capsys, "keypoints", folder, "-o", out, "--fps", "30")
+    assert code == 0 and "pass --focal if known, e.g. --focal 26mm for a phone's main camera" in stdout
+    for bad, says in (("abc", "--focal must be pixels (e.g. 1390) or a 35 mm-equivalent length (e.g. 26mm), got 'abc'"),
+                      ("0mm", "--focal must be a positive length, got '0mm'"),
+                      ("-5", "--focal must be a positive number of pixels, got '-5'"),
+                      ("inf", "--focal must be a positive number of pixels, got 'inf'")):
+        code, _, err = run(capsys, "keypoints", folder, "-o", out, "--fps", "30", "--focal", bad)
+        assert code == 2 and says in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_35mm_equivalent_focal_by_hand():
+    """26 mm over a 36 mm-wide frame: 0.722 of the long side, landscape or portrait alike:
+    1386.7 px for 1920 x 1080 and 1080 x 1920, 0.63 of the 16:9 diagonal."""
+    from model.camera import focal_px_from_35mm
+
+    assert focal_px_from_35mm(26.0, (1920, 1080)) == pytest.approx(1386.667, abs=1e-3)
+    assert focal_px_from_35mm(26.0, (1080, 1920)) == pytest.approx(1386.667, abs=1e-3)
+    assert focal_px_from_35mm(26.0, (1920, 1080)) / np.hypot(1920, 1080) == pytest.approx(0.629, abs=1e-3)
+    from motionet_cli.pipeline import resolve_focal
+
+    assert resolve_focal(None, (1920, 1080), 26.0) == (pytest.approx(1386.667, abs=1e-3), False)
+    assert resolve_focal(1000.0, (1920, 1080), None) == (1000.0, False)
+
+
 def test_bvh_units_follow_the_option(tmp_path, capsys, predictor):
     folder = write_openpose_folder(tmp_path / "kp", 4)
     offsets = {}

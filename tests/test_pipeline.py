@@ -464,8 +464,8 @@ def test_summary_says_where_the_focal_length_came_from():
 
     report = _result().report
     rows = dict(summary_rows(_result()))
-    assert rows["focal length"] == ("800 px (default: image diagonal; pass --focal if known: a phone's main camera "
-                                    "is about 504 px)")  # 0.63 x 800
+    assert rows["focal length"] == ("800 px (default: image diagonal; pass --focal if known, e.g. --focal 26mm "
+                                    "for a phone's main camera)")
     assert report.focal == (800.0, "default")
     rows = dict(summary_rows(_result(report=replace(report, focal_is_default=False))))
     assert rows["focal length"] == "800 px (--focal)"
@@ -482,8 +482,8 @@ def test_summary_says_where_the_focal_length_came_from():
     assert used.focal == (520.0, "scene")
     none = SceneFocal(None, 800.0, frames_read=8, why_not="no two wall directions at right angles")
     rows = dict(summary_rows(_result(report=replace(report, scene_focal=none))))
-    assert rows["focal length"] == ("800 px (default: image diagonal; pass --focal if known: a phone's main camera "
-                                    "is about 504 px)")  # 0.63 x 800
+    assert rows["focal length"] == ("800 px (default: image diagonal; pass --focal if known, e.g. --focal 26mm "
+                                    "for a phone's main camera)")
     assert rows["focal from the scene"] == "none: no two wall directions at right angles"
 
 

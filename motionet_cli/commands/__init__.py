@@ -88,13 +88,14 @@ HeightOpt = Annotated[
     ),
 ]
 FocalOpt = Annotated[
-    float | None,
+    str | None,
     typer.Option(
         "--focal",
-        metavar="PX",
-        help="Camera focal length in pixels (default: the image diagonal, a 53° diagonal field "
-        "of view; a phone's main camera is about 0.6 × diagonal). With it, the scene's vertical edges "
-        "also set the camera's pitch.",
+        metavar="PX|MMmm",
+        help="Camera focal length: pixels (e.g. 1390), or the 35 mm-equivalent length the maker "
+        "quotes (e.g. 26mm for a phone's main camera, 13mm for its ultra-wide). Default: the image "
+        "diagonal, a 53° diagonal field of view. With it, the scene's vertical edges also set the "
+        "camera's pitch.",
         show_default=False,
         rich_help_panel=POST_PANEL,
     ),
@@ -230,8 +231,25 @@ def effective_flags(quiet: bool, debug: bool) -> tuple[bool, bool]:
     return quiet or STATE.quiet, debug or STATE.debug
 
 
+def parse_focal(text: str | None) -> tuple[float | None, float | None]:
+    """`--focal`'s value as (pixels, 35 mm-equivalent millimetres), at most one of them set:
+    "1390" is pixels, "26mm" (or "26 mm") the length a phone or camera maker quotes. One-line
+    CliError for anything else, or a length that is not positive."""
+    if text is None:
+        return None, None
+    raw = text.strip().lower()
+    mm = raw.endswith("mm")
+    try:
+        value = float(raw[:-2].strip() if mm else raw)
+    except ValueError:
+        raise CliError(f"--focal must be pixels (e.g. 1390) or a 35 mm-equivalent length (e.g. 26mm), got {text!r}") from None
+    if not (value > 0 and value < float("inf")):
+        raise CliError(f"--focal must be a positive {'length' if mm else 'number of pixels'}, got {text!r}")
+    return (None, value) if mm else (value, None)
+
+
 def pipeline_options(
-    height: float | None, focal: float | None, units: Units, foot_ik: bool, camera_space: bool,
+    height: float | None, focal: str | None, units: Units, foot_ik: bool, camera_space: bool,
     edits: ExportEdits | None = None, camera_pitch: float | None = None, camera_roll: float | None = None,
     scene_lines: bool = True, focal_from_scene: bool = False,
 ) -> PipelineOptions:
@@ -256,8 +274,7 @@ def pipeline_options(
             check_height(height)
         except ValueError as exc:
             raise CliError(f"--height: {exc}") from None
-    if focal is not None and not focal > 0:
-        raise CliError(f"--focal must be a positive number of pixels, got {focal:g}")
+    focal_px, focal_35mm = parse_focal(focal)
     if focal_from_scene:
         clash = ("--focal" if focal is not None else "--no-scene-lines" if not scene_lines else
                  "--camera-space" if camera_space else "--camera-pitch with --camera-roll" if len(tilt.given) == 2
@@ -271,7 +288,8 @@ def pipeline_options(
     except ValueError as exc:
         raise CliError(str(exc)) from None
     return PipelineOptions(
-        height_m=height, focal_px=focal, units=units.value, foot_ik=foot_ik, camera_space=camera_space,
+        height_m=height, focal_px=focal_px, focal_35mm=focal_35mm, units=units.value, foot_ik=foot_ik,
+        camera_space=camera_space,
         edits=edits, camera_tilt=tilt, scene_lines=scene_lines, focal_from_scene=focal_from_scene,
     )
 
