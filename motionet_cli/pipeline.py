@@ -179,7 +179,8 @@ class MotionReport:
     focal_from_scene: bool = False
     # The 35 mm-equivalent length `focal_px` was given as (`--focal 26mm`), None otherwise.
     focal_35mm: float | None = None
-    # The lens distortion the scene's bent edges showed, taken out of them (None when not searched).
+    # The lens distortion the scene's bent edges showed, taken out of them and of the keypoints
+    # (None when no scene was read).
     scene_lens: LensDistortion | None = None
 
     @property
@@ -255,8 +256,8 @@ def resolve_focal(focal_px: float | None, image_size: tuple[int, int],
 
     The default is the model's own, `model.camera.default_focal_px` (the image diagonal, a 53°
     diagonal field of view), so inference assumes the same camera that training randomised
-    around (focal error 0.8-1.25x). A phone's 26 mm-equivalent main camera is
-    26 / 43.3 = 0.6 x diagonal; pass --focal when the lens is known.
+    around (focal error 0.8-1.25x). A phone's main camera, 26 mm equivalent, is 0.63 x the
+    diagonal of a 16:9 frame; `--focal 26mm` says so (bench/RESULTS.md 28).
     """
     if focal_px is not None:
         return float(focal_px), False
