@@ -391,8 +391,9 @@ class Predictor:
             vertical = scene_vertical(scene_lines, focal, prior)
             if vertical.found and not pitch_from_lines:
                 # No focal length given: the scene's horizontal edges may give one. It is always
-                # looked for, to report, and used only when asked: on training subjects it
-                # lowered the gravity-aligned MPJPE but not the torso lean (bench/RESULTS.md 23).
+                # looked for, to report, and used with `focal_from_scene` (the command line's
+                # default: for phone and webcam lenses it lowered every world number on
+                # training subjects, bench/RESULTS.md 30).
                 self.last_scene_focal = scene_focal(scene_lines, focal, vertical.up)
                 if focal_from_scene and self.last_scene_focal.found:
                     vertical = vertical.read_with_focal_ratio(self.last_scene_focal.ratio)

@@ -93,8 +93,8 @@ class PipelineOptions:
         settle it, and bound its pitch (with `focal_px`: read it) (`detectors.scene_lines`,
         `model.scene_lines`, `gravity.with_scene_vertical`); `--no-scene-lines` turns it off.
     focal_from_scene: without `focal_px`, take the focal length from the scene's horizontal
-        edges where they give one (`model.scene_focal`, `--focal-from-scene`); it is looked for
-        and reported either way.
+        edges where they give one (`model.scene_focal`; on by default since bench/RESULTS.md 30,
+        `--no-focal-from-scene` turns it off); it is looked for and reported either way.
     """
 
     height_m: float | None = None
@@ -106,7 +106,7 @@ class PipelineOptions:
     edits: ExportEdits = ExportEdits()
     camera_tilt: CameraTilt = CameraTilt()
     scene_lines: bool = True
-    focal_from_scene: bool = False
+    focal_from_scene: bool = True
 
 
 @dataclass(frozen=True)

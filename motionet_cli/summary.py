@@ -28,13 +28,13 @@ def _focal_note(r) -> str:
     --focal)."""
     found = getattr(r, "scene_focal", None)
     if getattr(r, "focal_from_scene", False):
-        return f" (from the scene's horizontal edges, ±{100 * found.log_error:.0f}%; --focal-from-scene)"
+        return f" (from the scene's horizontal edges, ±{100 * found.log_error:.0f}%; --no-focal-from-scene for the diagonal)"
     if not r.focal_is_default:
         mm = getattr(r, "focal_35mm", None)
         return " (--focal)" if mm is None else f" (--focal {mm:g}mm, 35 mm equivalent)"
     if found is not None and found.found:
         return (f" (default: image diagonal; the scene's horizontal edges give {found.focal_px:.0f} px, "
-                "which --focal-from-scene uses)")
+                "which --focal-from-scene uses)")  # only with --no-focal-from-scene
     from model.camera import PHONE_MAIN_CAMERA_MM
 
     return f" (default: image diagonal; pass --focal if known, e.g. --focal {PHONE_MAIN_CAMERA_MM:g}mm for a phone's main camera)"

@@ -478,7 +478,7 @@ def test_summary_says_where_the_focal_length_came_from():
     assert "focal from the scene" not in rows
     used = replace(report, focal_px=520.0, focal_is_default=False, focal_from_scene=True, scene_focal=found)
     rows = dict(summary_rows(_result(report=used)))
-    assert rows["focal length"] == "520 px (from the scene's horizontal edges, ±1%; --focal-from-scene)"
+    assert rows["focal length"] == "520 px (from the scene's horizontal edges, ±1%; --no-focal-from-scene for the diagonal)"
     assert used.focal == (520.0, "scene")
     none = SceneFocal(None, 800.0, frames_read=8, why_not="no two wall directions at right angles")
     rows = dict(summary_rows(_result(report=replace(report, scene_focal=none))))

@@ -201,10 +201,12 @@ def test_the_predictor_reads_with_the_scene_focal_only_when_asked(monkeypatch, n
     assert pred.last_scene_focal is None and pred.last_focal_px == 1000.0
 
 
-def test_the_command_line_asks_for_the_scene_focal_only_with_its_flag(tmp_path, monkeypatch, capsys):
-    """`--focal-from-scene` reaches the predictor; with --focal, --no-scene-lines,
-    --camera-space, both camera angles, or keypoints without --scene-video it is one line
-    saying why nothing would be read."""
+def test_the_command_line_takes_the_scene_focal_by_default(tmp_path, monkeypatch, capsys):
+    """The scene's focal length is taken wherever the scene's edges are read and no focal length
+    is given (bench/RESULTS.md 30); `--no-focal-from-scene` only reports it. Not asked either
+    way, --focal, --no-scene-lines, --camera-space, both camera angles or keypoints without
+    --scene-video turn it off without a word; asked for with `--focal-from-scene`, each is one
+    line saying why nothing would be read."""
     from motionet_cli.app import main
     from tests.test_cli_fakes import FakePredictor, install_fake_video_stack, write_fake_video, write_openpose_folder
 
@@ -214,21 +216,32 @@ def test_the_command_line_asks_for_the_scene_focal_only_with_its_flag(tmp_path, 
     clip = write_fake_video(tmp_path / "clip.mp4", 12)
     out = tmp_path / "clip.bvh"
     assert main(["video", str(clip), "-o", str(out)]) == 0
+    assert predictor.calls[-1]["focal_from_scene"] is True and predictor.calls[-1]["pitch_from_lines"] is False
+    assert main(["video", str(clip), "-o", str(out), "--no-focal-from-scene"]) == 0
     assert predictor.calls[-1]["focal_from_scene"] is False
     assert main(["video", str(clip), "-o", str(out), "--focal-from-scene"]) == 0
-    assert predictor.calls[-1]["focal_from_scene"] is True and predictor.calls[-1]["pitch_from_lines"] is False
+    assert predictor.calls[-1]["focal_from_scene"] is True
     capsys.readouterr()
-    for extra, says in ((["--focal", "900"], "--focal-from-scene and --focal both set the focal length"),
-                        (["--no-scene-lines"], "which --no-scene-lines leaves unread"),
-                        (["--camera-space"], "which --camera-space leaves unread"),
-                        (["--camera-pitch", "5", "--camera-roll", "0"], "which --camera-pitch with --camera-roll")):
+    cases = ((["--focal", "900"], "--focal-from-scene and --focal both set the focal length"),
+             (["--no-scene-lines"], "which --no-scene-lines leaves unread"),
+             (["--camera-space"], "which --camera-space leaves unread"),
+             (["--camera-pitch", "5", "--camera-roll", "0"], "which --camera-pitch with --camera-roll"))
+    for extra, says in cases:
+        assert main(["video", str(clip), "-o", str(out), *extra]) == 0
+        assert predictor.calls[-1]["focal_from_scene"] is False
+        capsys.readouterr()
         code = main(["video", str(clip), "-o", str(out), "--focal-from-scene", *extra])
         err = capsys.readouterr().err
         assert code == 2 and says in err and len(err.strip().splitlines()) == 1, err
     folder = write_openpose_folder(tmp_path / "kp", 12)
+    assert main(["keypoints", str(folder), "--fps", "30", "-o", str(out)]) == 0
+    assert predictor.calls[-1]["focal_from_scene"] is False
+    capsys.readouterr()
     code = main(["keypoints", str(folder), "--fps", "30", "-o", str(out), "--focal-from-scene"])
     err = capsys.readouterr().err
     assert code == 2 and "--scene-video" in err and len(err.strip().splitlines()) == 1
-    assert main(["keypoints", str(folder), "--fps", "30", "-o", str(out), "--focal-from-scene",
-                 "--scene-video", str(clip)]) == 0
+    assert main(["keypoints", str(folder), "--fps", "30", "-o", str(out), "--scene-video", str(clip)]) == 0
     assert predictor.calls[-1]["focal_from_scene"] is True
+    assert main(["keypoints", str(folder), "--fps", "30", "-o", str(out), "--no-focal-from-scene",
+                 "--scene-video", str(clip)]) == 0
+    assert predictor.calls[-1]["focal_from_scene"] is False

@@ -146,11 +146,13 @@ SceneLinesOpt = Annotated[
     ),
 ]
 FocalFromSceneOpt = Annotated[
-    bool,
+    bool | None,
     typer.Option(
-        "--focal-from-scene",
+        "--focal-from-scene/--no-focal-from-scene",
         help="Without --focal, take the focal length from the scene's horizontal edges (two walls at right "
-        "angles, with the vertical edges) where they give one; it is reported either way.",
+        "angles, with the vertical edges) where they give one (the default wherever the scene's edges are "
+        "read); with --no-focal-from-scene it is only reported.",
+        show_default=False,
         rich_help_panel=POST_PANEL,
     ),
 ]
@@ -251,7 +253,7 @@ def parse_focal(text: str | None) -> tuple[float | None, float | None]:
 def pipeline_options(
     height: float | None, focal: str | None, units: Units, foot_ik: bool, camera_space: bool,
     edits: ExportEdits | None = None, camera_pitch: float | None = None, camera_roll: float | None = None,
-    scene_lines: bool = True, focal_from_scene: bool = False,
+    scene_lines: bool = True, focal_from_scene: bool | None = False,
 ) -> PipelineOptions:
     """Validate the shared option values (one-line CliError) and bundle them. `edits` are
     checked here for values no clip accepts, and against the clip once its length is known."""
@@ -275,13 +277,15 @@ def pipeline_options(
         except ValueError as exc:
             raise CliError(f"--height: {exc}") from None
     focal_px, focal_35mm = parse_focal(focal)
-    if focal_from_scene:
-        clash = ("--focal" if focal is not None else "--no-scene-lines" if not scene_lines else
-                 "--camera-space" if camera_space else "--camera-pitch with --camera-roll" if len(tilt.given) == 2
-                 else None)
-        if clash:
-            raise CliError(f"--focal-from-scene reads the scene's edges, which {clash} leaves unread"
-                           if clash != "--focal" else "--focal-from-scene and --focal both set the focal length")
+    clash = ("--focal" if focal is not None else "--no-scene-lines" if not scene_lines else
+             "--camera-space" if camera_space else "--camera-pitch with --camera-roll" if len(tilt.given) == 2
+             else None)
+    if focal_from_scene and clash:  # asked for in so many words: say why it cannot be
+        raise CliError(f"--focal-from-scene reads the scene's edges, which {clash} leaves unread"
+                       if clash != "--focal" else "--focal-from-scene and --focal both set the focal length")
+    # Not asked either way: on wherever the scene's edges are read and no focal length is given
+    # (bench/RESULTS.md 30).
+    focal_from_scene = clash is None if focal_from_scene is None else focal_from_scene
     edits = edits or ExportEdits()
     try:
         check_edits(edits)

@@ -113,7 +113,7 @@ def keypoints(
     camera_space: CameraSpaceOpt = False,
     camera_pitch: CameraPitchOpt = None,
     camera_roll: CameraRollOpt = None,
-    focal_from_scene: FocalFromSceneOpt = False,
+    focal_from_scene: FocalFromSceneOpt = None,
     in_place: InPlaceOpt = False,
     start: StartOpt = None,
     end: EndOpt = None,
@@ -140,14 +140,14 @@ def keypoints(
     quiet, debug = effective_flags(quiet, debug)
     edits = ExportEdits(start_s=start, end_s=end, fps=output_fps, in_place=in_place, tpose_frame=tpose_frame,
                          fps_option="--output-fps")
-    options = pipeline_options(height, focal, units, foot_ik, camera_space, edits, camera_pitch, camera_roll,
-                               focal_from_scene=focal_from_scene)
-    if not fps > 0:
-        raise CliError(f"--fps must be positive, got {fps:g}")
-    size = PL.parse_image_size(image_size) if image_size is not None else None
     if focal_from_scene and scene_video is None:
         raise CliError("--focal-from-scene reads the scene's edges: pass the video the keypoints came from with "
                        "--scene-video")
+    options = pipeline_options(height, focal, units, foot_ik, camera_space, edits, camera_pitch, camera_roll,
+                               focal_from_scene=False if scene_video is None else focal_from_scene)
+    if not fps > 0:
+        raise CliError(f"--fps must be positive, got {fps:g}")
+    size = PL.parse_image_size(image_size) if image_size is not None else None
     if scene_video is not None:
         check_input_file(scene_video, "--scene-video")
         size = _scene_video_size(scene_video, size)

@@ -164,7 +164,7 @@ def video(
     camera_pitch: CameraPitchOpt = None,
     camera_roll: CameraRollOpt = None,
     scene_lines: SceneLinesOpt = True,
-    focal_from_scene: FocalFromSceneOpt = False,
+    focal_from_scene: FocalFromSceneOpt = None,
     in_place: InPlaceOpt = False,
     start: StartOpt = None,
     end: EndOpt = None,
