@@ -40,7 +40,11 @@ Variants (all with the shipped MotioNet weights and the 2D fit):
     python bench/bench_world.py --val ../shared/data/mocap/val --cache cache/mocap \\
         [--gravity weights/gravity_default.pt] [--contacts RUN/contacts.pt] [--high-view W|none] [--subjects S ...]
         [--contact-thresholds 0.5,0.3] [--every N] [--max-clips N] [--noisy] [--per-clip] \
-        --json bench/results/world.json
+        [--focal-scale R[,R2]] [--off-centre U,V] --json bench/results/world.json
+
+`--focal-scale` fixes the lens class (bench/RESULTS.md 28 and 30: 1.587 a phone's main camera,
+1.389 one with a stabilisation crop, 1.613 a webcam, 0.794 a phone's 2x camera, each read with
+the default diagonal); `--off-centre` where the subject may sit (RESULTS 29).
 """
 
 from __future__ import annotations
@@ -49,10 +53,12 @@ import argparse
 import functools
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import common  # noqa: E402  (puts the repository on sys.path)
 from common import _cpu_model as cpu_name  # noqa: E402
+from model import camera as C  # noqa: E402
 from model.contact_net import load_contacts  # noqa: E402
 from model.gravity import load_gravity  # noqa: E402
 from model.inference import load_predictor  # noqa: E402
@@ -98,15 +104,28 @@ def main() -> None:
     ap.add_argument("--per-clip", action="store_true", help="also each clip's numbers in the JSON")
     ap.add_argument("--fit", default="", metavar="FIELD=VALUE,...",
                     help="the 2D fit's settings changed from RefineConfig() (bench/fit_settings.py)")
+    ap.add_argument("--focal-scale", default=None, metavar="R[,R2]",
+                    help="the assumed focal length over the true one, fixed at R or drawn in R..R2, instead of the "
+                         "widened cameras' 0.8..1.25 (1.587: a phone's main camera read with the default diagonal)")
+    ap.add_argument("--off-centre", default=None, metavar="U,V",
+                    help="where the subject may sit, in focal lengths, instead of 0.35,0.18 (0.18,0.35: a portrait frame)")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
+    cameras = C.WIDE_CAMERAS
+    if a.focal_scale:
+        lo, hi = (float(x) for x in (a.focal_scale.split(",") * 2)[:2])
+        cameras = replace(cameras, focal_scale=(lo, hi))
+    if a.off_centre:
+        u, v = (float(x) for x in a.off_centre.split(","))
+        cameras = replace(cameras, off_centre=(u, v))
     lib = build_library([Path(a.val)], cache_dir=Path(a.cache) if a.cache else None)
     clips = [c for c in lib.clips if a.subjects is None or c.subject in a.subjects][:: a.every]
     if a.max_clips:
         clips = clips[: a.max_clips]
     lib = MotionLibrary(clips=tuple(clips))
     results = {"cpu": cpu_name(), "clips": len(lib.clips), "frames": lib.num_frames, "clean": not a.noisy, "fit": a.fit,
-               "gravity_weights": a.gravity, "contact_weights": a.contacts, "high_view_weights": a.high_view, "variants": {}}
+               "gravity_weights": a.gravity, "contact_weights": a.contacts, "high_view_weights": a.high_view,
+               "focal_scale": list(cameras.focal_scale), "off_centre": list(cameras.off_centre), "variants": {}}
     thresholds = [float(t) for t in a.contact_thresholds.split(",")] if a.contact_thresholds else [None]
     runs = [(v, t) for v in a.variants.split(",") for t in thresholds]
     for variant, threshold in runs:
@@ -135,7 +154,7 @@ def main() -> None:
             pred.level_roll_keep_deg = 0.0  # every degree of the estimate's roll taken out
         t0 = time.perf_counter()
         clips = [] if a.per_clip else None
-        m = evaluate_world(lib, pred, clean=not a.noisy, oracle_gravity=variant == "oracle",
+        m = evaluate_world(lib, pred, clean=not a.noisy, cameras=cameras, oracle_gravity=variant == "oracle",
                            motion_contacts="+contacts" in variant or variant in ("oracle", "given")
                            or variant.startswith("edges"),
                            keep_planted=not variant.endswith("-planted"), view_contacts="+view" in variant,
