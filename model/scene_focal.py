@@ -42,7 +42,7 @@ from scipy import optimize, special
 
 from . import camera as C
 from .scene_lines import (LineSegments, MAX_FALSE_ALARMS, MIN_FRAME_SHARE, distinct_lines, edge_tolerance_deg,
-                          image_angle_deg, toward_vanishing_points, up_at_focal_ratio)
+                          image_angle_deg, to_vanishing_point, toward_vanishing_points, up_at_focal_ratio)
 
 # The true focal length over the one read with: from a fish-eye-free action camera (0.35 of the
 # default image diagonal) to a 3x zoom. The grid's step is 3 %.
@@ -112,9 +112,7 @@ def wall_directions(up_read: np.ndarray, log_ratio: np.ndarray, azimuth_deg: np.
 def _signed_sine(ends_uv: np.ndarray, direction: np.ndarray) -> np.ndarray:
     """`(N,)` the sine of the signed image angle between each edge and the line from its midpoint
     to the vanishing point of `direction (N, 3)` (one direction per edge): smooth, for the refit."""
-    h = np.stack([direction[:, 0], direction[:, 1], -direction[:, 2]], axis=-1)
-    mid = ends_uv.mean(axis=1)
-    to_vp = h[:, :2] - h[:, 2:3] * mid
+    to_vp = to_vanishing_point(ends_uv.mean(axis=1), direction)
     along = ends_uv[:, 1] - ends_uv[:, 0]
     cross = along[:, 0] * to_vp[:, 1] - along[:, 1] * to_vp[:, 0]
     return cross / np.maximum(np.linalg.norm(along, axis=-1) * np.linalg.norm(to_vp, axis=-1), 1e-300)

@@ -190,15 +190,20 @@ def image_angle_deg(ends_uv: np.ndarray, direction: np.ndarray) -> np.ndarray:
     return angle[:, 0] if d.ndim == 1 else angle
 
 
+def to_vanishing_point(mid_uv: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """The image vector from points `mid_uv (..., 2)` (normalised) to the vanishing points of
+    camera-frame `directions (..., 3)`, broadcast together: (x, y) / -z written homogeneously
+    (scaled by -z), so a point at infinity (z = 0) needs no special case."""
+    h = np.stack([directions[..., 0], directions[..., 1], -directions[..., 2]], axis=-1)  # homogeneous image points
+    return h[..., :2] - h[..., 2:3] * mid_uv
+
+
 def toward_vanishing_points(ends_uv: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Each edge's direction `(N, 2)` (`ends_uv (N, 2, 2)`, normalised) and, for each of
     `directions (H, 3)` (camera frame), the line from its midpoint to that direction's vanishing
-    point `(N, H, 2)`: (x, y) / -z written homogeneously, so a point at infinity (z = 0) needs no
-    special case. What `image_angle_deg` and `scene_focal` compare."""
-    h = np.stack([directions[:, 0], directions[:, 1], -directions[:, 2]], axis=-1)  # homogeneous image points
+    point `(N, H, 2)` (`to_vanishing_point`). What `image_angle_deg` and `scene_focal` compare."""
     mid = ends_uv.mean(axis=1)  # (N, 2)
-    to_vp = h[None, :, :2] - h[None, :, 2:3] * mid[:, None, :]  # (N, H, 2): midpoint -> vanishing point
-    return ends_uv[:, 1] - ends_uv[:, 0], to_vp
+    return ends_uv[:, 1] - ends_uv[:, 0], to_vanishing_point(mid[:, None, :], directions[None])
 
 
 def edge_tolerance_deg(lengths_px: np.ndarray) -> np.ndarray:
