@@ -15,7 +15,9 @@ Variants (all with the shipped MotioNet weights and the 2D fit):
 - edges, edges+focal: gravity+contacts with a random man-made scene's straight edges seen by the
   true camera (`world_eval.clip_world_metrics(scene=...)`): the roll from them and the pitch
   bounded by them, as `motionet video` does; "+focal": the true focal length given too
-  (`--focal`), so the edges set the pitch; "edges+scenefocal": the focal length from the scene's
+  (`--focal`), so the edges set the pitch; "edges+known": the assumed focal length taken as known
+  (as a focal length recorded in the file is, `--focal-scale` its error), so the edges set the
+  pitch with it; "edges+scenefocal": the focal length from the scene's
   horizontal edges where they give one (`--focal-from-scene`); "edges@V:C": V posts and C clutter
   edges a frame instead of 12 and 20;
 - any variant ending in "-planted": without `postprocess.planted` (contacts carried while the

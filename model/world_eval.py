@@ -219,7 +219,9 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
     frame, 8 frames of one fixed scene, 0.5 px of noise), handed to the predictor as
     `motionet video` hands it a video's (`detectors.scene_lines`), read with the assumed focal
     length; "edges+focal": the same, and the true focal length given (`--focal`), so that the
-    edges set the pitch too; "edges+scenefocal": the focal length from the scene's horizontal
+    edges set the pitch too; "edges+known": the assumed focal length taken as known (a focal
+    length a video file recorded, off the true one by the sampler's focal error, e.g. a
+    stabilisation crop), so the edges set the pitch with it; "edges+scenefocal": the focal length from the scene's horizontal
     edges where they give one (`--focal-from-scene`, `model.scene_focal`); any of them with
     "@V:C": V posts and C clutter edges instead (a sparser or busier scene), and any of them
     with "~K1": the camera's lens bends both the person and the scene with radial distortion K1
@@ -257,7 +259,7 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
         if kind == "edges+focal":
             focal = true_focal
     motion = predictor.predict(kp, focal_px=focal, height_m=S.stature(true_bones), camera_tilt=tilt,
-                               scene_lines=edges, pitch_from_lines=scene.startswith("edges+focal"),
+                               scene_lines=edges, pitch_from_lines=scene.startswith(("edges+focal", "edges+known")),
                                focal_from_scene=scene.startswith("edges+scenefocal"))
     gravity = getattr(predictor, "last_gravity", None)
     found_focal = getattr(predictor, "last_scene_focal", None)

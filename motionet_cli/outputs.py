@@ -72,7 +72,7 @@ class PersonOutputs:
     # JSON as "network", because the gravity estimate chose it.
     network: str = ""
     # The focal length in pixels the clip was read with, and where it came from ("given",
-    # "scene", "default"): "focal_px" and "focal_from" in the NPZ's JSON.
+    # "recorded" in the video file, "scene", "default"): "focal_px" and "focal_from" in the NPZ's JSON.
     focal: tuple[float, str] | None = None
     # The radial distortion k1 the scene's edges showed (0: none found), "lens_k1" in the NPZ's
     # JSON; None when no scene was read.

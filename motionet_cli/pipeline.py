@@ -42,6 +42,7 @@ from .progress import Reporter
 if TYPE_CHECKING:  # these pull in torch / OpenCV; keep `motionet --help` fast
     from detectors.base import Detector
     from detectors.video import VideoInfo
+    from detectors.video_metadata import RecordedCamera
     from model.motion import Motion
     from model.postprocess.foot_ik import FootIKReport
     from model.postprocess.contacts import ContactReport
@@ -177,16 +178,29 @@ class MotionReport:
     # `focal_px` is theirs (`--focal-from-scene`).
     scene_focal: SceneFocal | None = None
     focal_from_scene: bool = False
-    # The 35 mm-equivalent length `focal_px` was given as (`--focal 26mm`), None otherwise.
+    # The 35 mm-equivalent length `focal_px` was given as (`--focal 26mm`) or recorded as, None otherwise.
     focal_35mm: float | None = None
+    # Whether `focal_px` is the one the camera recorded in the file (a better default than the
+    # diagonal, which the scene's walls still replace), and what the file says of the camera
+    # (`detectors.video_metadata`; None when no file was read).
+    focal_recorded: bool = False
+    recorded_camera: RecordedCamera | None = None
     # The lens distortion the scene's bent edges showed, taken out of them and of the keypoints
     # (None when no scene was read).
     scene_lens: LensDistortion | None = None
 
     @property
     def focal(self) -> tuple[float, str]:
-        """(focal length in pixels, where it came from: "given", "scene" or "default")."""
-        return self.focal_px, "scene" if self.focal_from_scene else "default" if self.focal_is_default else "given"
+        """(focal length in pixels, where it came from: "given", "recorded", "scene" or "default")."""
+        if self.focal_from_scene:
+            return self.focal_px, "scene"
+        return self.focal_px, "recorded" if self.focal_recorded else "default" if self.focal_is_default else "given"
+
+    @property
+    def focal_known(self) -> bool:
+        """Whether the focal length is known well enough for the scene's vertical edges to set
+        the pitch: given (`--focal`) or the scene's walls', not the default or a recorded one."""
+        return not (self.focal_is_default or self.focal_recorded)
 
     @property
     def lens_k1(self) -> float | None:
@@ -249,25 +263,29 @@ def resolve_height(height_m: float | None) -> tuple[float, bool]:
 
 
 def resolve_focal(focal_px: float | None, image_size: tuple[int, int],
-                  focal_35mm: float | None = None) -> tuple[float, bool]:
-    """(focal length in pixels, whether it is the default). `focal_35mm`: the focal length given
-    as a 35 mm-equivalent length instead (`--focal 26mm`), converted for this frame
-    (`model.camera.focal_px_from_35mm`).
+                  focal_35mm: float | None = None,
+                  recorded: RecordedCamera | None = None) -> tuple[float, str]:
+    """(focal length in pixels, where it came from: "given", "recorded" or "default").
 
-    The default is the model's own, `model.camera.default_focal_px` (the image diagonal, a 53°
-    diagonal field of view), so inference assumes the same camera that training randomised
-    around (focal error 0.8-1.25x). A phone's main camera, 26 mm equivalent, is 0.63 x the
-    diagonal of a 16:9 frame; `--focal 26mm` says so (bench/RESULTS.md 28).
+    In order: `focal_px` or `focal_35mm` (the user's `--focal`, in pixels or as a 35 mm-equivalent
+    length such as `--focal 26mm`); the 35 mm-equivalent length the camera `recorded` in the
+    file (`detectors.video_metadata`; recent iPhones write it); else the model's default,
+    `model.camera.default_focal_px` (the image diagonal, a 53° diagonal field of view), so
+    inference assumes the camera that training randomised around (focal error 0.8-1.25x). A
+    35 mm-equivalent length is converted for this frame by `model.camera.focal_px_from_35mm`.
+    A phone's main camera, 26 mm equivalent, is 0.63 x the diagonal of a 16:9 frame, read with
+    the default at a focal error of 1.59 (bench/RESULTS.md 28); the scene's edges may still
+    replace the default (`Predictor.predict`'s focal_from_scene, RESULTS 30).
     """
+    from model.camera import default_focal_px, focal_px_from_35mm
+
     if focal_px is not None:
-        return float(focal_px), False
+        return float(focal_px), "given"
     if focal_35mm is not None:
-        from model.camera import focal_px_from_35mm
-
-        return focal_px_from_35mm(focal_35mm, image_size), False
-    from model.camera import default_focal_px
-
-    return float(default_focal_px(image_size)), True
+        return focal_px_from_35mm(focal_35mm, image_size), "given"
+    if recorded is not None and recorded.focal_35mm is not None:
+        return focal_px_from_35mm(recorded.focal_35mm, image_size), "recorded"
+    return float(default_focal_px(image_size)), "default"
 
 
 def load_predictor(weights: Path | None, refine: bool = True, high_view: str | None = None) -> Predictor:
@@ -285,10 +303,12 @@ def estimate_motion(
     options: PipelineOptions,
     reporter: Reporter,
     scene_lines: LineSegments | None = None,
+    recorded: RecordedCamera | None = None,
 ) -> tuple[Motion, MotionReport, float, float]:
     """Network + post-processing. Returns (motion, report, network seconds, post seconds).
-    scene_lines: the video's straight edges (`scene_edges`), for world up; None for keypoints."""
-    return estimate_motions([kp], predictor, options, reporter, scene_lines)[0]
+    scene_lines: the video's straight edges (`scene_edges`), for world up; None for keypoints;
+    recorded: what the video file says of its camera (`recorded_camera`), for the focal length."""
+    return estimate_motions([kp], predictor, options, reporter, scene_lines, recorded)[0]
 
 
 def estimate_motions(
@@ -297,6 +317,7 @@ def estimate_motions(
     options: PipelineOptions,
     reporter: Reporter,
     scene_lines: LineSegments | None = None,
+    recorded: RecordedCamera | None = None,
 ) -> list[tuple[Motion, MotionReport, float, float]]:
     """`estimate_motion` for people filmed together (`--person all`): each lifted by the
     network on its own (keeping that prediction's gravity estimate, `predictor.last_gravity`),
@@ -308,7 +329,11 @@ def estimate_motions(
     height_m, height_default = resolve_height(options.height_m)
     lifted = []
     for kp in kps:
-        focal_px, focal_default = resolve_focal(options.focal_px, kp.image_size, options.focal_35mm)
+        focal_px, focal_from = resolve_focal(options.focal_px, kp.image_size, options.focal_35mm, recorded)
+        # A recorded focal length is the lens's, not the frame's (a stabilisation crop narrows the
+        # frame): the scene's walls still come first, and the vertical edges only bound the pitch
+        # with it (bench/RESULTS.md 31).
+        focal_default = focal_from in ("default", "recorded")
         t0 = time.perf_counter()
         motion, rescaled = _lift(kp, predictor, height_m, focal_px, reporter, estimate_up=not options.camera_space,
                                  camera_tilt=options.camera_tilt, scene_lines=scene_lines,
@@ -318,8 +343,8 @@ def estimate_motions(
                  getattr(predictor, "last_lens", None))
         used = getattr(predictor, "last_focal_px", focal_px)
         from_scene = bool(focal_default and options.focal_from_scene and scene[1] is not None and scene[1].found)
-        lifted.append((motion, rescaled, used if from_scene else focal_px, focal_default and not from_scene,
-                       from_scene, _reprojection(predictor), getattr(predictor, "last_network", ""), scene, gravity,
+        lifted.append((motion, rescaled, used if from_scene else focal_px,
+                       focal_from == "default" and not from_scene, "scene" if from_scene else focal_from, from_scene, _reprojection(predictor), getattr(predictor, "last_network", ""), scene, gravity,
                        time.perf_counter() - t0))
 
     from model.postprocess import world
@@ -337,7 +362,7 @@ def estimate_motions(
         placed, alignment = world.to_world_shared(motions, gravity=gravity)
     place_s = (time.perf_counter() - t1) / len(motions)
     out = []
-    for motion, (_, rescaled, focal_px, focal_default, from_scene, reprojection, network, scene, _, net_s) in zip(
+    for motion, (_, rescaled, focal_px, focal_default, focal_from, from_scene, reprojection, network, scene, _, net_s) in zip(
             placed, lifted, strict=True):
         t2 = time.perf_counter()
         from model.postprocess.feet import plant_feet
@@ -366,7 +391,9 @@ def estimate_motions(
             scene_vertical=scene[0],
             scene_focal=scene[1],
             focal_from_scene=from_scene,
-            focal_35mm=options.focal_35mm if options.focal_px is None and not focal_default else None,
+            focal_35mm=_focal_35mm(focal_from, options, recorded),
+            focal_recorded=focal_from == "recorded",
+            recorded_camera=recorded,
             scene_lens=scene[2],
         )
         out.append((motion, report, net_s, place_s + time.perf_counter() - t2))
@@ -374,6 +401,23 @@ def estimate_motions(
         starts = world.start_at_origin([m for m, *_ in out])
         out = [(m, *rest) for m, (_, *rest) in zip(starts, out, strict=True)]
     return out
+
+
+def _focal_35mm(focal_from: str, options: PipelineOptions, recorded: RecordedCamera | None) -> float | None:
+    """The 35 mm-equivalent length the clip's focal length came from (`--focal 26mm`, or the
+    one recorded in the file; `focal_from` as `resolve_focal` says), None for one in pixels or
+    the default (which the scene's may have replaced)."""
+    if focal_from == "recorded":
+        return recorded.focal_35mm
+    return options.focal_35mm if focal_from == "given" and options.focal_px is None else None
+
+
+def recorded_camera(video: Path) -> RecordedCamera:
+    """What `video`'s metadata says of its camera (`detectors.video_metadata`; empty when it
+    says nothing or is not an MP4 / QuickTime file)."""
+    from detectors.video_metadata import read_recorded_camera
+
+    return read_recorded_camera(video)
 
 
 def _lift(kp: Keypoints2D, predictor: Predictor, height_m: float, focal_px: float,
@@ -552,7 +596,7 @@ def run_video(
     edges = scene_edges(job.input, [kp], options, reporter, keeper)
     t1 = time.perf_counter()
 
-    motion, report, net_s, post_s = estimate_motion(kp, predictor, options, reporter, edges)
+    motion, report, net_s, post_s = estimate_motion(kp, predictor, options, reporter, edges, recorded_camera(job.input))
 
     t2 = time.perf_counter()
     exported, edit_report = edit_for_export(motion, options)
@@ -614,7 +658,7 @@ def run_video_people(
     edges = scene_edges(job.input, kps, options, reporter)
     t1 = time.perf_counter()
 
-    estimated = estimate_motions(kps, predictor, options, reporter, edges)
+    estimated = estimate_motions(kps, predictor, options, reporter, edges, recorded_camera(job.input))
 
     t2 = time.perf_counter()
     # The same export edits for everyone (one clip, one time range), so the people stay in step.
@@ -674,7 +718,8 @@ def run_keypoints(
     t1 = time.perf_counter()
     edges = None if kopts.scene_video is None else scene_edges(kopts.scene_video, [kp], options, reporter)
     read_s += time.perf_counter() - t1  # reading the scene's edges is part of reading the input
-    motion, report, net_s, post_s = estimate_motion(kp, predictor, options, reporter, edges)
+    recorded = None if kopts.scene_video is None else recorded_camera(kopts.scene_video)
+    motion, report, net_s, post_s = estimate_motion(kp, predictor, options, reporter, edges, recorded)
 
     t2 = time.perf_counter()
     exported, edit_report = edit_for_export(motion, options)

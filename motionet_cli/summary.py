@@ -25,10 +25,14 @@ _GROUND_METHODS = {
 def _focal_note(r) -> str:
     """Where the focal length came from, and what the scene's horizontal edges said of it
     (`MotionReport.scene_focal`, searched whenever the vertical edges settled up without
-    --focal)."""
+    --focal) or the file of its camera (`MotionReport.recorded_camera`)."""
     found = getattr(r, "scene_focal", None)
+    camera = getattr(r, "recorded_camera", None)
     if getattr(r, "focal_from_scene", False):
         return f" (from the scene's horizontal edges, ±{100 * found.log_error:.0f}%; --no-focal-from-scene for the diagonal)"
+    if getattr(r, "focal_recorded", False):
+        lens = camera.lens_model or camera.device
+        return f" (recorded in the file: {r.focal_35mm:g} mm equivalent" + (f", {lens})" if lens else ")")
     if not r.focal_is_default:
         mm = getattr(r, "focal_35mm", None)
         return " (--focal)" if mm is None else f" (--focal {mm:g}mm, 35 mm equivalent)"
@@ -37,6 +41,10 @@ def _focal_note(r) -> str:
                 "which --focal-from-scene uses)")  # only with --no-focal-from-scene
     from model.camera import PHONE_MAIN_CAMERA_MM
 
+    device = None if camera is None else camera.device
+    if device:  # the file names its camera but not the lens: say which the suggestion is for
+        return (f" (default: image diagonal; the file names its camera, {device}, but not the lens's focal length: "
+                f"--focal {PHONE_MAIN_CAMERA_MM:g}mm for a phone's main camera)")
     return f" (default: image diagonal; pass --focal if known, e.g. --focal {PHONE_MAIN_CAMERA_MM:g}mm for a phone's main camera)"
 
 
@@ -137,7 +145,7 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
         if method == "gravity" and given:
             how = "up from the given camera tilt" if len(given) == 2 else f"up from the given camera {given[0]} and the estimate"
         elif method == "gravity" and lines:
-            how = "up from the scene's vertical edges" if len(lines) == 2 and not r.focal_is_default else \
+            how = "up from the scene's vertical edges" if len(lines) == 2 and r.focal_known else \
                 "up from the estimated gravity and the scene's vertical edges"
         if method == "gravity":
             used = getattr(r.world_alignment, "contact_frames_used", 0)
@@ -154,11 +162,11 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
             if agree == agree:  # not NaN: a floor was fitted too
                 line += f"; floor plane {agree:.1f}° from it"
             from_lines = tuple(getattr(gravity, "from_lines", ()))
-            settled = given + tuple(a for a in from_lines if a == "roll" or not r.focal_is_default)
+            settled = given + tuple(a for a in from_lines if a == "roll" or r.focal_known)
             missing = [name for name in ("pitch", "roll") if name not in settled]
             if missing:  # as for --focal: the user may know better than the estimate
                 line += f" (pass {' / '.join(f'--camera-{name}' for name in missing)} if known)"
-            rows.append((_camera_label(given, from_lines, not r.focal_is_default), line))
+            rows.append((_camera_label(given, from_lines, r.focal_known), line))
         lens = getattr(r, "scene_lens", None)
         if lens is not None and lens.found:
             rows.append(("lens (from the scene's edges)", lens.summary()))

@@ -576,6 +576,47 @@ def test_focal_in_pixels_or_as_a_35mm_equivalent_length(tmp_path, capsys, predic
         assert code == 2 and says in err and len(err.strip().splitlines()) == 1, err
 
 
+def test_the_focal_length_a_phone_recorded_in_the_video_is_used(tmp_path, capsys, predictor, monkeypatch):
+    """A video whose track records its lens's 35 mm-equivalent focal length (recent iPhones do)
+    is read with it: 26 / 36 of the frame's long side reaches the predictor in place of the
+    diagonal, still as a default the scene's walls may replace (so the vertical edges only bound
+    the pitch with it, bench/RESULTS.md 31), the summary says where it came from, and the NPZ's
+    JSON says "recorded". `--focal` still comes first. A phone that names itself but not its
+    lens gets the diagonal, and the summary's hint names the phone."""
+    from detectors.video_metadata import FOCAL_35MM_KEY, LENS_MODEL_KEY
+
+    monkeypatch.setenv("COLUMNS", "250")
+    lens = "iPhone 16 back camera 5.96mm f/1.6"
+    clip = write_fake_video(tmp_path / "IMG_0001.mov", 12, {"com.apple.quicktime.make": "Apple",
+                                                            "com.apple.quicktime.model": "iPhone 16",
+                                                            LENS_MODEL_KEY: lens, FOCAL_35MM_KEY: "26"})
+    out = tmp_path / "a.npz"
+    code, stdout, err = run(capsys, "video", clip, "-o", out)
+    assert code == 0, err
+    expected = 26.0 / 36.0 * 640  # the fake decoder's frames are 640 x 480
+    call = predictor.calls[-1]
+    assert call["focal_px"] == pytest.approx(expected) and call["focal_from_scene"] and not call["pitch_from_lines"]
+    assert f"{expected:.0f} px (recorded in the file: 26 mm equivalent, {lens})" in stdout
+    world = json.loads(out.with_suffix(".json").read_text())["world"]
+    assert world["focal_from"] == "recorded" and world["focal_px"] == pytest.approx(expected, abs=0.01)
+    code, stdout, _ = run(capsys, "video", clip, "-o", out, "--focal", "1390")
+    assert code == 0 and predictor.calls[-1]["focal_px"] == 1390.0 and "1390 px (--focal)" in stdout
+
+    pixel = write_fake_video(tmp_path / "PXL_1.mp4", 12, {"com.android.manufacturer": "Google",
+                                                          "com.android.model": "Pixel 9", "com.android.version": "15"})
+    code, stdout, _ = run(capsys, "video", pixel, "-o", out)
+    assert code == 0 and predictor.calls[-1]["focal_px"] == pytest.approx(800.0)  # the 640 x 480 diagonal
+    assert not predictor.calls[-1]["pitch_from_lines"]
+    assert ("800 px (default: image diagonal; the file names its camera, Google Pixel 9, but not the lens's "
+            "focal length: --focal 26mm for a phone's main camera)") in stdout
+    assert json.loads(out.with_suffix(".json").read_text())["world"]["focal_from"] == "default"
+    # Keypoints of that clip read it from the video their scene comes from.
+    folder = write_openpose_folder(tmp_path / "kp", 12)
+    code, stdout, err = run(capsys, "keypoints", folder, "--fps", "30", "-o", out, "--scene-video", clip)
+    assert code == 0, err
+    assert predictor.calls[-1]["focal_px"] == pytest.approx(expected) and "recorded in the file" in stdout
+
+
 def test_35mm_equivalent_focal_by_hand():
     """26 mm over a 36 mm-wide frame: 0.722 of the long side, landscape or portrait alike:
     1386.7 px for 1920 x 1080 and 1080 x 1920, 0.63 of the 16:9 diagonal."""
@@ -586,8 +627,8 @@ def test_35mm_equivalent_focal_by_hand():
     assert focal_px_from_35mm(26.0, (1920, 1080)) / np.hypot(1920, 1080) == pytest.approx(0.629, abs=1e-3)
     from motionet_cli.pipeline import resolve_focal
 
-    assert resolve_focal(None, (1920, 1080), 26.0) == (pytest.approx(1386.667, abs=1e-3), False)
-    assert resolve_focal(1000.0, (1920, 1080), None) == (1000.0, False)
+    assert resolve_focal(None, (1920, 1080), 26.0) == (pytest.approx(1386.667, abs=1e-3), "given")
+    assert resolve_focal(1000.0, (1920, 1080), None) == (1000.0, "given")
 
 
 def test_bvh_units_follow_the_option(tmp_path, capsys, predictor):

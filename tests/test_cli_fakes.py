@@ -77,9 +77,18 @@ class FakeVideoInfo:
     rotation_degrees: int = 0
 
 
-def write_fake_video(path: Path, frames: int) -> Path:
-    """A file the fake video module accepts: a header line `FAKEVIDEO <frames>`."""
-    path.write_text(f"FAKEVIDEO {frames}\n")
+def write_fake_video(path: Path, frames: int, recorded: dict | None = None) -> Path:
+    """A file the fake video module accepts: a header line `FAKEVIDEO <frames>`. With
+    `recorded` (QuickTime metadata name -> value, e.g. the focal length a phone records), the
+    header sits in an MP4 `free` box after `ftyp`, and a movie whose video track holds those
+    values follows, for the real `detectors.video_metadata` to read."""
+    header = f"FAKEVIDEO {frames}\n".encode()
+    if recorded is None:
+        path.write_bytes(header)
+        return path
+    from mp4_boxes import box, mdta_meta, movie, trak
+
+    path.write_bytes(movie(trak(b"vide", mdta_meta(recorded)), mdat=box(b"free", header)))
     return path
 
 
@@ -93,9 +102,10 @@ def install_fake_video_stack(monkeypatch, predictor: FakePredictor, on_frame: Ca
     def open_video(path):
         path = Path(path)
         head = path.read_bytes()[:64]
-        if not head.startswith(b"FAKEVIDEO"):
+        at = head.find(b"FAKEVIDEO")  # at the start, or in the `free` box of `write_fake_video(recorded=)`
+        if at < 0:
             raise InputError("not a video file (no decodable video stream)", path)
-        return FakeVideoInfo(path, 30.0, int(head.split()[1]), 640, 480)
+        return FakeVideoInfo(path, 30.0, int(head[at:].split()[1]), 640, 480)
 
     def iter_frames(path):
         n = open_video(path).frame_count

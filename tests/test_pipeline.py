@@ -103,8 +103,61 @@ def test_check_video_and_keypoints_dir(tmp_path):
 
 def test_default_focal_is_the_image_diagonal():
     # 640 x 480: diagonal sqrt(640^2 + 480^2) = 800 exactly.
-    assert P.resolve_focal(None, (640, 480)) == (800.0, True)
-    assert P.resolve_focal(1234.5, (640, 480)) == (1234.5, False)
+    assert P.resolve_focal(None, (640, 480)) == (800.0, "default")
+    assert P.resolve_focal(1234.5, (640, 480)) == (1234.5, "given")
+
+
+def test_a_focal_length_recorded_in_the_file_comes_after_the_users_and_before_the_diagonal():
+    from detectors.video_metadata import RecordedCamera
+
+    phone = RecordedCamera(make="Apple", model="iPhone 16", focal_35mm=26.0)
+    assert P.resolve_focal(None, (1080, 1920), recorded=phone) == (pytest.approx(26.0 / 36.0 * 1920), "recorded")
+    assert P.resolve_focal(None, (1080, 1920), 50.0, phone) == (pytest.approx(50.0 / 36.0 * 1920), "given")
+    assert P.resolve_focal(900.0, (1080, 1920), None, phone) == (900.0, "given")
+    assert P.resolve_focal(None, (640, 480), recorded=RecordedCamera(model="iPhone 16")) == (800.0, "default")
+
+
+class SceneFocalPredictor(FakePredictor):
+    """Sets `last_focal_px` / `last_scene_focal` as `Predictor.predict` does when the scene's
+    walls give `wall_focal_px` (None: they give none) and it may use them."""
+
+    def __init__(self, wall_focal_px):
+        super().__init__()
+        self.wall_focal_px = wall_focal_px
+
+    def predict(self, kp, focal_px=None, height_m=1.75, progress=None, estimate_up=True, camera_tilt=None,
+                scene_lines=None, pitch_from_lines=False, focal_from_scene=False):
+        from model.scene_focal import SceneFocal
+
+        motion = super().predict(kp, focal_px=focal_px, height_m=height_m, progress=progress,
+                                 pitch_from_lines=pitch_from_lines, focal_from_scene=focal_from_scene)
+        found = self.wall_focal_px is not None and not pitch_from_lines
+        self.last_scene_focal = None if pitch_from_lines else SceneFocal(
+            ratio=self.wall_focal_px / focal_px if found else None, focal_read_px=focal_px,
+            up=np.array([0.0, 1.0, 0.0]), lines=30, frames_used=6, frames_read=8, log_error=0.01, spread=0.004)
+        self.last_focal_px = self.wall_focal_px if found and focal_from_scene else focal_px
+        return motion
+
+
+@pytest.mark.parametrize("wall_focal_px", [None, 505.0])
+def test_the_scenes_walls_still_replace_a_recorded_focal_length(wall_focal_px):
+    """A recorded focal length is the lens's, not the frame's (bench/RESULTS.md 31): it replaces
+    the diagonal, but the scene's walls come first, and without them the vertical edges only
+    bound the pitch (`MotionReport.focal_known` False)."""
+    from detectors.video_metadata import RecordedCamera
+
+    kp = fake_keypoints(20)  # 640 x 480
+    predictor = SceneFocalPredictor(wall_focal_px)
+    recorded = RecordedCamera(make="Apple", model="iPhone 16", focal_35mm=26.0)
+    _, report, _, _ = P.estimate_motion(kp, predictor, P.PipelineOptions(foot_ik=False), Reporter(), recorded=recorded)
+    call = predictor.calls[-1]
+    assert call["focal_px"] == pytest.approx(26.0 / 36.0 * 640) and not call["pitch_from_lines"]
+    if wall_focal_px is None:
+        assert report.focal == (pytest.approx(26.0 / 36.0 * 640), "recorded") and report.focal_35mm == 26.0
+        assert not report.focal_known and not report.focal_is_default
+    else:
+        assert report.focal == (505.0, "scene") and report.focal_35mm is None and report.focal_known
+    assert report.recorded_camera == recorded
 
 
 def test_default_height():
