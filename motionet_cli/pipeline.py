@@ -274,8 +274,9 @@ def resolve_focal(focal_px: float | None, image_size: tuple[int, int],
     inference assumes the camera that training randomised around (focal error 0.8-1.25x). A
     35 mm-equivalent length is converted for this frame by `model.camera.focal_px_from_35mm`.
     A phone's main camera, 26 mm equivalent, is 0.63 x the diagonal of a 16:9 frame, read with
-    the default at a focal error of 1.59 (bench/RESULTS.md 28); the scene's edges may still
-    replace the default (`Predictor.predict`'s focal_from_scene, RESULTS 30).
+    the default at a focal error of 1.59 (bench/RESULTS.md 28). The scene's walls may still
+    replace the default or a recorded length (`Predictor.predict`'s focal_from_scene, RESULTS 30
+    and 31).
     """
     from model.camera import default_focal_px, focal_px_from_35mm
 
@@ -333,18 +334,20 @@ def estimate_motions(
         # A recorded focal length is the lens's, not the frame's (a stabilisation crop narrows the
         # frame): the scene's walls still come first, and the vertical edges only bound the pitch
         # with it (bench/RESULTS.md 31).
-        focal_default = focal_from in ("default", "recorded")
+        replaceable = focal_from in ("default", "recorded")
         t0 = time.perf_counter()
         motion, rescaled = _lift(kp, predictor, height_m, focal_px, reporter, estimate_up=not options.camera_space,
                                  camera_tilt=options.camera_tilt, scene_lines=scene_lines,
-                                 pitch_from_lines=not focal_default, focal_from_scene=options.focal_from_scene)
+                                 pitch_from_lines=not replaceable, focal_from_scene=options.focal_from_scene)
         gravity = getattr(predictor, "last_gravity", None)  # this person's, read before the next lift
         scene = (getattr(predictor, "last_scene_vertical", None), getattr(predictor, "last_scene_focal", None),
                  getattr(predictor, "last_lens", None))
         used = getattr(predictor, "last_focal_px", focal_px)
-        from_scene = bool(focal_default and options.focal_from_scene and scene[1] is not None and scene[1].found)
-        lifted.append((motion, rescaled, used if from_scene else focal_px,
-                       focal_from == "default" and not from_scene, "scene" if from_scene else focal_from, from_scene, _reprojection(predictor), getattr(predictor, "last_network", ""), scene, gravity,
+        from_scene = bool(replaceable and options.focal_from_scene and scene[1] is not None and scene[1].found)
+        if from_scene:
+            focal_px, focal_from = used, "scene"
+        lifted.append((motion, rescaled, focal_px, focal_from == "default", focal_from, from_scene,
+                       _reprojection(predictor), getattr(predictor, "last_network", ""), scene, gravity,
                        time.perf_counter() - t0))
 
     from model.postprocess import world

@@ -29,7 +29,9 @@ def _focal_note(r) -> str:
     found = getattr(r, "scene_focal", None)
     camera = getattr(r, "recorded_camera", None)
     if getattr(r, "focal_from_scene", False):
-        return f" (from the scene's horizontal edges, ±{100 * found.log_error:.0f}%; --no-focal-from-scene for the diagonal)"
+        instead = "the one recorded in the file" if camera is not None and camera.focal_35mm else "the diagonal"
+        return (f" (from the scene's horizontal edges, ±{100 * found.log_error:.0f}%; "
+                f"--no-focal-from-scene for {instead})")
     if getattr(r, "focal_recorded", False):
         lens = camera.lens_model or camera.device
         return f" (recorded in the file: {r.focal_35mm:g} mm equivalent" + (f", {lens})" if lens else ")")

@@ -155,8 +155,12 @@ def test_the_scenes_walls_still_replace_a_recorded_focal_length(wall_focal_px):
     if wall_focal_px is None:
         assert report.focal == (pytest.approx(26.0 / 36.0 * 640), "recorded") and report.focal_35mm == 26.0
         assert not report.focal_known and not report.focal_is_default
+        assert dict(summary_rows(_result(report=report)))["focal length"] == \
+            "462 px (recorded in the file: 26 mm equivalent, Apple iPhone 16)"
     else:
         assert report.focal == (505.0, "scene") and report.focal_35mm is None and report.focal_known
+        assert dict(summary_rows(_result(report=report)))["focal length"] == \
+            "505 px (from the scene's horizontal edges, ±1%; --no-focal-from-scene for the one recorded in the file)"
     assert report.recorded_camera == recorded
 
 
