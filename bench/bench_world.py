@@ -24,6 +24,8 @@ Variants (all with the shipped MotioNet weights and the 2D fit):
   image shows the foot unmoved, the body slid along its camera ray onto the floor);
 - any variant with "+view" in its name: also `contacts.still_in_view` (a foot still in the
   image and level with the other one is planted, whatever the depth says);
+- any variant with "+nomirror" in its name: the 2D fit's depth reading kept, with no second fit
+  from the upright depth mirror (`model.depth_mirror` off);
 - any variant with "+level" in its name: MotioNet in a virtual camera turned about its optical
   axis to take the gravity estimate's roll beyond 8 degrees out (`Predictor.level_roll`;
   "+level0": all of it);
@@ -144,6 +146,8 @@ def main() -> None:
         pred.contact_net = load_contacts(Path(a.contacts)) if "net-contacts" in variant else None
         pred.rectify = variant.startswith("virtual")
         pred.level_roll = "+level" in variant
+        if "+nomirror" in variant:  # the fit's depth reading left as it is (model.depth_mirror off)
+            pred.depth_mirror = None
         view_rule = PC.still_in_view
         if "+view" in variant and "@" in variant:  # +view@SPEED:SECONDS: other still_in_view limits
             speed, seconds = (float(x) for x in variant.split("@")[1].split(":"))

@@ -42,6 +42,7 @@ from .library import MODEL_FPS
 from .motion import Motion, transform_motion
 from .quaternion import np_qcontinuous
 from .network import MotioNet, fold_batch_norm, receptive_field
+from .depth_mirror import MirrorSettings
 from .refine import RefineConfig, RefinedMotion, refine_to_keypoints
 from .lens_distortion import LensDistortion, straightened, undistort
 from .scene_focal import SceneFocal, scene_focal
@@ -153,6 +154,10 @@ class Predictor:
         # measured no gain in torso lean (19.4 against 19.2 degrees) and 2 mm more P-MPJPE
         # (bench/bench_world.py, variant "virtual").
         self.rectify = False
+        # Runs of frames read as their depth mirror when it stands more upright (model.depth_mirror);
+        # None: off.
+        self.depth_mirror: MirrorSettings | None = MirrorSettings()
+        self.last_depth_mirror: list[tuple[int, int]] = []
         # Run MotioNet in a virtual camera turned about its optical axis so that the gravity
         # estimate's roll is at most `level_roll_keep_deg` (`camera.roll_levelling_turn`):
         # MotioNet was trained with a roll of ~4 degrees, and a camera rolled further shows an
@@ -256,8 +261,40 @@ class Predictor:
         fit_progress = (lambda done, _n: progress(steps + done, total)) if progress else None
         with torch.enable_grad():
             refined = refine_to_keypoints(bones, quats, depth, uv, confidence, self.refine, fit_progress)
+        up = view_up if view_up is not None else None if gravity is None else gravity.up
+        if self.depth_mirror is not None and up is not None:
+            refined = self._read_depth_mirror((bones, quats, depth), refined, uv, confidence, up)
         self.last_refinement = refined
         return refined.bones, refined.quats, refined.depth, contacts
+
+    def _read_depth_mirror(self, network: tuple, first: RefinedMotion, uv: np.ndarray, confidence: np.ndarray,
+                           up: np.ndarray) -> RefinedMotion:
+        """`first` fitted again from its depth mirror in the runs of frames `depth_mirror`
+        finds (`model.depth_mirror`), where the second fit reprojects about as well over them
+        (bench/RESULTS.md 33); else `first`. `last_depth_mirror`: the runs turned and kept,
+        `[(start, end), ...]` frames at MODEL_FPS, [] when none."""
+        from . import depth_mirror as DM
+        from .refine import camera_joints, frame_residuals
+
+        self.last_depth_mirror = []
+        fitted = camera_joints(first.bones, first.quats, first.depth, uv, confidence)
+        runs = DM.mirror_runs(camera_joints(*network, uv, confidence), fitted, up, self.depth_mirror)
+        if not runs:
+            return first
+        start = first.quats.copy()
+        start[:, 0] = DM.mirrored(first.quats[:, 0], fitted, runs, self.depth_mirror.taper_frames)
+        with torch.enable_grad():
+            second = refine_to_keypoints(first.bones, start, first.depth, uv, confidence, self.refine)
+        frames = np.concatenate([np.arange(s, e) for s, e in runs])
+        before = np.nanmean(frame_residuals(fitted, uv, confidence)[frames])
+        after = np.nanmean(frame_residuals(camera_joints(second.bones, second.quats, second.depth, uv, confidence),
+                                           uv, confidence)[frames])
+        if not after <= self.depth_mirror.max_residual_ratio * before:
+            return first
+        self.last_depth_mirror = runs
+        from dataclasses import replace
+
+        return replace(second, reprojection_before=first.reprojection_before)  # from the network's outputs
 
     @torch.no_grad()
     def _predict_batch(self, uv: np.ndarray, confidence: np.ndarray, net: MotioNet,

@@ -87,6 +87,31 @@ def _project(bones: torch.Tensor, quats: torch.Tensor, depth: torch.Tensor, root
     return joints[..., :2] / (-joints[..., 2:]).clamp_min(1e-3)
 
 
+def camera_joints(bones: np.ndarray, quats: np.ndarray, depth: np.ndarray, uv: np.ndarray,
+                  confidence: np.ndarray) -> np.ndarray:
+    """Camera-frame joints `(T, 17, 3)` (skeleton units) of network outputs or a fit, the root on
+    its observed 2D ray as the fit places it: bones `(10,)`, quats `(T, 12, 4)`, depth `(T,)`,
+    uv `(T, 17, 2)` normalised, confidence `(T, 17)`."""
+    uv_t = torch.as_tensor(uv, dtype=torch.float32)
+    valid = torch.as_tensor(confidence) > 0
+    root_uv = fill_missing_root(uv_t[None, :, 0], valid[None, :, 0])[0]
+    d = torch.as_tensor(depth, dtype=torch.float32).clamp_min(1e-3)
+    root = torch.cat([root_uv * d[:, None], -d[:, None]], dim=-1)
+    q = Q.qnormalize(torch.as_tensor(quats, dtype=torch.float32))
+    joints = K.forward_kinematics(torch.as_tensor(bones, dtype=torch.float32), K.expand_rotations(q), root)
+    return joints.double().numpy()
+
+
+def frame_residuals(joints: np.ndarray, uv: np.ndarray, confidence: np.ndarray) -> np.ndarray:
+    """Per-frame confidence-weighted mean distance `(T,)` (normalised image units) between the
+    projections of camera-frame `joints (T, 17, 3)` and the 2D keypoints `uv (T, 17, 2)`; NaN in
+    frames with no keypoint."""
+    image = joints[..., :2] / np.maximum(-joints[..., 2:], 1e-3)
+    w = np.clip(np.asarray(confidence, dtype=np.float64), 0.0, 1.0)
+    with np.errstate(invalid="ignore"):
+        return (np.linalg.norm(image - uv, axis=-1) * w).sum(-1) / w.sum(-1)
+
+
 # Clips longer than this are fitted window by window (memory stays flat: ~8 KB per frame and
 # iteration graph): first the bone proportions on an evenly strided subsample of at most
 # FIT_WINDOW frames, then rotations and depth per window with those bones, each window run

@@ -165,3 +165,12 @@ def skeleton_height(bones: np.ndarray) -> float:
 def stature(bones: np.ndarray) -> float:
     """Standing height floor to top of skull implied by `bones` `(10,)`, same units."""
     return skeleton_height(bones) / (1.0 - ANKLE_HEIGHT_FRACTION - HEAD_TOP_FRACTION)
+
+
+def torso_directions(joints: np.ndarray) -> np.ndarray:
+    """Unit vectors `(..., 3)` from the hip centre to the shoulder centre of `joints (..., 17, 3)`:
+    the torso's axis, whose angle from up is the issue's torso lean."""
+    hips = joints[..., [JOINT_INDEX["right_hip"], JOINT_INDEX["left_hip"]], :].mean(axis=-2)
+    shoulders = joints[..., [JOINT_INDEX["right_shoulder"], JOINT_INDEX["left_shoulder"]], :].mean(axis=-2)
+    v = shoulders - hips
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)

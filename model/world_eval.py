@@ -53,8 +53,6 @@ from .library import MODEL_FPS, MotionLibrary
 from .sampler import Batch, Sampler, SamplerConfig
 
 _FEET = list(S.FEET)
-_HIPS = [S.JOINT_INDEX["right_hip"], S.JOINT_INDEX["left_hip"]]
-_SHOULDERS = [S.JOINT_INDEX["right_shoulder"], S.JOINT_INDEX["left_shoulder"]]
 # Camera pitch bands (degrees, + looks down) that the lean is also reported over: looking up,
 # the range MotioNet's default training cameras cover, and higher mounts.
 PITCH_BANDS = ((-90.0, 0.0), (0.0, 30.0), (30.0, 90.0))
@@ -125,17 +123,11 @@ def contact_slides(ankles: np.ndarray, contact: np.ndarray) -> np.ndarray:
     return step[contact[1:] & contact[:-1]]
 
 
-def torso_direction(joints: np.ndarray) -> np.ndarray:
-    """Unit vectors `(N, 3)` from the hip centre to the shoulder centre of `joints (N, 17, 3)`."""
-    v = joints[:, _SHOULDERS].mean(axis=1) - joints[:, _HIPS].mean(axis=1)
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
-
-
 def torso_lean_errors(pred: np.ndarray, true: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-frame torso errors `(N,)` degrees of `pred (N, 17, 3)` against `true (N, 17, 3)`, both
     +Y up and already turned to a common heading: the angle between the two torso directions,
     and the difference of their angles from vertical (see the module docstring)."""
-    p, t = torso_direction(pred), torso_direction(true)
+    p, t = S.torso_directions(pred), S.torso_directions(true)
     between = np.degrees(np.arccos(np.clip(np.sum(p * t, axis=-1), -1.0, 1.0)))
     from_vertical = np.abs(np.degrees(np.arccos(np.clip(p[:, 1], -1.0, 1.0)))
                            - np.degrees(np.arccos(np.clip(t[:, 1], -1.0, 1.0))))

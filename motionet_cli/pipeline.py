@@ -43,6 +43,7 @@ if TYPE_CHECKING:  # these pull in torch / OpenCV; keep `motionet --help` fast
     from detectors.base import Detector
     from detectors.video import VideoInfo
     from detectors.video_metadata import RecordedCamera
+    from model.gravity import GravityEstimate
     from model.motion import Motion
     from model.postprocess.foot_ik import FootIKReport
     from model.postprocess.contacts import ContactReport
@@ -188,6 +189,9 @@ class MotionReport:
     # The lens distortion the scene's bent edges showed, taken out of them and of the keypoints
     # (None when no scene was read).
     scene_lens: LensDistortion | None = None
+    # Where the 2D fit's depth reading was replaced by its upright mirror (`model.depth_mirror`):
+    # ((start, end), ...) seconds into the clip; () where it was not.
+    depth_mirror_s: tuple[tuple[float, float], ...] = ()
 
     @property
     def focal(self) -> tuple[float, str]:
@@ -339,34 +343,31 @@ def estimate_motions(
         motion, rescaled = _lift(kp, predictor, height_m, focal_px, reporter, estimate_up=not options.camera_space,
                                  camera_tilt=options.camera_tilt, scene_lines=scene_lines,
                                  pitch_from_lines=not replaceable, focal_from_scene=options.focal_from_scene)
-        gravity = getattr(predictor, "last_gravity", None)  # this person's, read before the next lift
-        scene = (getattr(predictor, "last_scene_vertical", None), getattr(predictor, "last_scene_focal", None),
-                 getattr(predictor, "last_lens", None))
-        used = getattr(predictor, "last_focal_px", focal_px)
-        from_scene = bool(replaceable and options.focal_from_scene and scene[1] is not None and scene[1].found)
-        if from_scene:
-            focal_px, focal_from = used, "scene"
-        lifted.append((motion, rescaled, focal_px, focal_from == "default", focal_from, from_scene,
-                       _reprojection(predictor), getattr(predictor, "last_network", ""), scene, gravity,
-                       time.perf_counter() - t0))
+        # What the predictor said of this person, read before the next lift.
+        scene_focal = getattr(predictor, "last_scene_focal", None)
+        if replaceable and options.focal_from_scene and scene_focal is not None and scene_focal.found:
+            focal_px, focal_from = getattr(predictor, "last_focal_px", focal_px), "scene"
+        lifted.append(_Lifted(motion, rescaled, focal_px, focal_from, _reprojection(predictor),
+                              getattr(predictor, "last_network", ""), getattr(predictor, "last_scene_vertical", None),
+                              scene_focal, getattr(predictor, "last_lens", None), getattr(predictor, "last_gravity", None),
+                              _depth_mirror_s(predictor), time.perf_counter() - t0))
 
     from model.postprocess import world
 
     t1 = time.perf_counter()
-    motions = [m for m, *_ in lifted]
+    motions = [one.motion for one in lifted]
     if options.camera_space:
         placed, alignment = [world.camera_space(m)[0] for m in motions], world.camera_space(motions[0])[1]
     else:
         from model.gravity import with_known_tilt
 
         # The user's angles hold for the camera everyone shares, so they are applied after pooling.
-        gravity = with_known_tilt(world.pool_gravity([g for *_, g, _ in lifted], [m.num_frames for m in motions]),
+        gravity = with_known_tilt(world.pool_gravity([one.gravity for one in lifted], [m.num_frames for m in motions]),
                                   options.camera_tilt)
         placed, alignment = world.to_world_shared(motions, gravity=gravity)
     place_s = (time.perf_counter() - t1) / len(motions)
     out = []
-    for motion, (_, rescaled, focal_px, focal_default, focal_from, from_scene, reprojection, network, scene, _, net_s) in zip(
-            placed, lifted, strict=True):
+    for motion, one in zip(placed, lifted, strict=True):
         t2 = time.perf_counter()
         from model.postprocess.feet import plant_feet
 
@@ -380,30 +381,62 @@ def estimate_motions(
         report = MotionReport(
             height_m=height_m,
             height_is_default=height_default,
-            focal_px=focal_px,
-            focal_is_default=focal_default,
-            rescaled=rescaled,
+            focal_px=one.focal_px,
+            focal_is_default=one.focal_from == "default",
+            rescaled=one.rescaled,
             world_aligned=not options.camera_space,
             foot_ik=options.foot_ik,
             world_alignment=alignment,
             foot_ik_report=ik_report,
             contact_report=contact_report,
             planted_report=feet.planted_report,
-            reprojection=reprojection,
-            network=network,
-            scene_vertical=scene[0],
-            scene_focal=scene[1],
-            focal_from_scene=from_scene,
-            focal_35mm=_focal_35mm(focal_from, options, recorded),
-            focal_recorded=focal_from == "recorded",
+            reprojection=one.reprojection,
+            network=one.network,
+            scene_vertical=one.scene_vertical,
+            scene_focal=one.scene_focal,
+            focal_from_scene=one.focal_from == "scene",
+            focal_35mm=_focal_35mm(one.focal_from, options, recorded),
+            focal_recorded=one.focal_from == "recorded",
             recorded_camera=recorded,
-            scene_lens=scene[2],
+            scene_lens=one.scene_lens,
+            depth_mirror_s=one.depth_mirror_s,
         )
+        net_s = one.seconds
         out.append((motion, report, net_s, place_s + time.perf_counter() - t2))
     if not options.camera_space:  # sliding onto the floor may have moved the first root off X = Z = 0
         starts = world.start_at_origin([m for m, *_ in out])
         out = [(m, *rest) for m, (_, *rest) in zip(starts, out, strict=True)]
     return out
+
+
+@dataclass(frozen=True)
+class _Lifted:
+    """One person's camera-frame motion and what the predictor said while lifting it
+    (`estimate_motions`); `focal_from` as `resolve_focal` says, or "scene"."""
+
+    motion: Motion
+    rescaled: bool
+    focal_px: float
+    focal_from: str
+    reprojection: tuple[float, float] | None
+    network: str
+    scene_vertical: SceneVertical | None
+    scene_focal: SceneFocal | None
+    scene_lens: LensDistortion | None
+    gravity: GravityEstimate | None
+    depth_mirror_s: tuple[tuple[float, float], ...]
+    seconds: float
+
+
+def _depth_mirror_s(predictor: Predictor) -> tuple[tuple[float, float], ...]:
+    """The runs the predictor read as their upright depth mirror (`Predictor.last_depth_mirror`,
+    frames at MODEL_FPS), in seconds; () for none or a predictor that does not say."""
+    runs = getattr(predictor, "last_depth_mirror", None) or ()
+    if not runs:
+        return ()
+    from model.library import MODEL_FPS
+
+    return tuple((s / MODEL_FPS, e / MODEL_FPS) for s, e in runs)
 
 
 def _focal_35mm(focal_from: str, options: PipelineOptions, recorded: RecordedCamera | None) -> float | None:

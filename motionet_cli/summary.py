@@ -195,6 +195,11 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
     if r.reprojection is not None:
         before, after = (100.0 * x for x in r.reprojection)
         rows.append(("2D fit", f"reprojection {before:.1f}% → {after:.1f}% of body size"))
+    mirrored = tuple(getattr(r, "depth_mirror_s", ()))
+    if mirrored:  # model.depth_mirror: a body seen from far above, the fit's lean taken for its mirror
+        spans = ", ".join(f"{start:.1f}–{end:.1f} s" for start, end in mirrored)
+        rows.append(("depth reading", f"{sum(e - s for s, e in mirrored):.1f} s ({spans}) read as the upright "
+                                      "mirror of the fit's reading: seen from far above, the 2D fits both"))
     if not r.foot_ik:
         rows.append(("foot IK", "off (--no-foot-ik)"))
     else:

@@ -164,6 +164,28 @@ def test_the_scenes_walls_still_replace_a_recorded_focal_length(wall_focal_px):
     assert report.recorded_camera == recorded
 
 
+class MirroringPredictor(FakePredictor):
+    """Says it read frames 30-90 and 120-135 (MODEL_FPS) as their upright depth mirror."""
+
+    def predict(self, kp, **kwargs):
+        self.last_depth_mirror = [(30, 90), (120, 135)]
+        return super().predict(kp, **kwargs)
+
+
+def test_the_runs_read_as_their_depth_mirror_reach_the_report_and_summary():
+    """`Predictor.last_depth_mirror` (frames at the model's 30 fps) becomes seconds in the
+    report, and the summary says how much of the clip was read that way and why; a predictor
+    that read none (or does not say) adds no line."""
+    kp = fake_keypoints(150)
+    _, report, _, _ = P.estimate_motion(kp, MirroringPredictor(), P.PipelineOptions(foot_ik=False), Reporter())
+    assert report.depth_mirror_s == ((1.0, 3.0), (4.0, 4.5))
+    rows = dict(summary_rows(_result(report=report)))
+    assert rows["depth reading"] == ("2.5 s (1.0–3.0 s, 4.0–4.5 s) read as the upright mirror of the fit's reading: "
+                                     "seen from far above, the 2D fits both")
+    _, plain, _, _ = P.estimate_motion(kp, FakePredictor(), P.PipelineOptions(foot_ik=False), Reporter())
+    assert plain.depth_mirror_s == () and "depth reading" not in dict(summary_rows(_result(report=plain)))
+
+
 def test_default_height():
     from model.inference import DEFAULT_HEIGHT_M
 
