@@ -617,6 +617,19 @@ def test_the_focal_length_a_phone_recorded_in_the_video_is_used(tmp_path, capsys
     assert predictor.calls[-1]["focal_px"] == pytest.approx(expected) and "recorded in the file" in stdout
 
 
+def test_no_depth_mirror_turns_the_second_fit_off(tmp_path, capsys, predictor):
+    """`--no-depth-mirror` keeps the first fit's depth reading (`Predictor.depth_mirror` None,
+    `model.depth_mirror`); by default the predictor keeps its own setting."""
+    folder = write_openpose_folder(tmp_path / "kp", 6)
+    code, _, err = run(capsys, "keypoints", folder, "-o", tmp_path / "a.bvh", "--fps", "30")
+    assert code == 0, err
+    assert not hasattr(predictor, "depth_mirror")
+    code, _, err = run(capsys, "video", write_fake_video(tmp_path / "clip.mp4", 8), "-o", tmp_path / "b.bvh",
+                       "--no-depth-mirror")
+    assert code == 0, err
+    assert predictor.depth_mirror is None
+
+
 def test_35mm_equivalent_focal_by_hand():
     """26 mm over a 36 mm-wide frame: 0.722 of the long side, landscape or portrait alike:
     1386.7 px for 1920 x 1080 and 1080 x 1920, 0.63 of the 16:9 diagonal."""

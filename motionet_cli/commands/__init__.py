@@ -165,6 +165,16 @@ RefineOpt = Annotated[
         rich_help_panel=POST_PANEL,
     ),
 ]
+DepthMirrorOpt = Annotated[
+    bool,
+    typer.Option(
+        "--depth-mirror/--no-depth-mirror",
+        help="Where a body seen from far above is fitted leaning away and its depth mirror (the same 2D) "
+        "stands upright, fit it again from the mirror and keep that if it reprojects as well (the summary's "
+        "'depth reading' line says where); --no-depth-mirror keeps the first fit.",
+        rich_help_panel=POST_PANEL,
+    ),
+]
 # The export edits (model.motion_edit), shared by `video` and `keypoints`. `keypoints` already
 # has --fps for the input's rate, so the output rate is --output-fps there; `video` takes both.
 InPlaceOpt = Annotated[
@@ -361,10 +371,12 @@ def run_jobs(
     quiet: bool,
     refine: bool = True,
     high_view: str | None = None,
+    depth_mirror: bool = True,
 ) -> list[PipelineResult]:
     """Load the network once, run `run_one(job, predictor, reporter)` per job, print a summary
     after each. The model-load time is charged to the first job's timings. refine: fit the
-    network's motion to the 2D keypoints (`model.refine`); high_view: --high-view."""
+    network's motion to the 2D keypoints (`model.refine`); high_view: --high-view;
+    depth_mirror: False for --no-depth-mirror (`model.depth_mirror` off)."""
     import dataclasses
     import time
 
@@ -376,6 +388,8 @@ def run_jobs(
     t0 = time.perf_counter()
     reporter.note("loading the network ...")
     predictor = load_predictor(weights, refine=refine, high_view=high_view)
+    if not depth_mirror:
+        predictor.depth_mirror = None  # Predictor.depth_mirror: None keeps the first fit
     load_s = time.perf_counter() - t0
     results = []
     for i, job in enumerate(jobs):

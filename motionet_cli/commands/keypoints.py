@@ -31,6 +31,7 @@ from . import (
     InPlaceOpt,
     OutputOpt,
     QuietOpt,
+    DepthMirrorOpt,
     RefineOpt,
     StartOpt,
     ThreadsOpt,
@@ -109,6 +110,7 @@ def keypoints(
     focal: FocalOpt = None,
     units: UnitsOpt = Units.cm,
     refine: RefineOpt = True,
+    depth_mirror: DepthMirrorOpt = True,
     foot_ik: FootIKOpt = True,
     camera_space: CameraSpaceOpt = False,
     camera_pitch: CameraPitchOpt = None,
@@ -169,7 +171,7 @@ def keypoints(
     def run_one(job: PL.Job, predictor: P.Predictor, reporter: Reporter) -> P.PipelineResult:
         return P.run_keypoints(job, kp, read_s, predictor, kopts, options, reporter)
 
-    run_jobs(jobs, run_one, weights, quiet, refine, high_view)
+    run_jobs(jobs, run_one, weights, quiet, refine, high_view, depth_mirror)
 
 
 def _scene_video_size(video: Path, size: tuple[int, int] | None) -> tuple[int, int]:

@@ -28,6 +28,7 @@ from . import (
     InPlaceOpt,
     OutputOpt,
     QuietOpt,
+    DepthMirrorOpt,
     RefineOpt,
     SceneLinesOpt,
     StartOpt,
@@ -159,6 +160,7 @@ def video(
     focal: FocalOpt = None,
     units: UnitsOpt = Units.cm,
     refine: RefineOpt = True,
+    depth_mirror: DepthMirrorOpt = True,
     foot_ik: FootIKOpt = True,
     camera_space: CameraSpaceOpt = False,
     camera_pitch: CameraPitchOpt = None,
@@ -229,7 +231,7 @@ def video(
             return P.run_video_people(job, info, made, predictor, options, reporter, det.detect_fps)
         return P.run_video(job, info, made, rank, predictor, options, reporter, det.detect_fps, choose_first)
 
-    run_jobs(jobs, run_one, weights, quiet, refine, high_view)
+    run_jobs(jobs, run_one, weights, quiet, refine, high_view, depth_mirror)
 
 
 def parse_person(text: str | None) -> int | None:
