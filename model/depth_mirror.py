@@ -25,6 +25,7 @@ from scipy.spatial.transform import Rotation
 
 from . import skeleton as S
 
+
 @dataclass(frozen=True)
 class MirrorSettings:
     """When a run of frames is turned to its depth mirror (bench/RESULTS.md 33).
