@@ -25,7 +25,8 @@ Variants (all with the shipped MotioNet weights and the 2D fit):
 - any variant with "+view" in its name: also `contacts.still_in_view` (a foot still in the
   image and level with the other one is planted, whatever the depth says);
 - any variant with "+nomirror" in its name: the 2D fit's depth reading kept, with no second fit
-  from the upright depth mirror (`model.depth_mirror` off);
+  from the upright depth mirror (`model.depth_mirror` off); "+mirror@N": only runs of at least N
+  frames turned (`MirrorSettings.min_frames`, 10 by default);
 - any variant with "+level" in its name: MotioNet in a virtual camera turned about its optical
   axis to take the gravity estimate's roll beyond 8 degrees out (`Predictor.level_roll`;
   "+level0": all of it);
@@ -113,6 +114,8 @@ def main() -> None:
                          "widened cameras' 0.8..1.25 (1.587: a phone's main camera read with the default diagonal)")
     ap.add_argument("--off-centre", default=None, metavar="U,V",
                     help="where the subject may sit, in focal lengths, instead of 0.35,0.18 (0.18,0.35: a portrait frame)")
+    ap.add_argument("--seed", type=int, default=2020,
+                    help="the cameras' seed (`world_eval.evaluate_world`); another seed draws views not seen before")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     cameras = C.WIDE_CAMERAS
@@ -127,7 +130,7 @@ def main() -> None:
     if a.max_clips:
         clips = clips[: a.max_clips]
     lib = MotionLibrary(clips=tuple(clips))
-    results = {"cpu": cpu_name(), "clips": len(lib.clips), "frames": lib.num_frames, "clean": not a.noisy, "fit": a.fit,
+    results = {"cpu": cpu_name(), "clips": len(lib.clips), "frames": lib.num_frames, "clean": not a.noisy, "seed": a.seed, "fit": a.fit,
                "gravity_weights": a.gravity, "contact_weights": a.contacts, "high_view_weights": a.high_view,
                "focal_scale": list(cameras.focal_scale), "off_centre": list(cameras.off_centre), "variants": {}}
     thresholds = [float(t) for t in a.contact_thresholds.split(",")] if a.contact_thresholds else [None]
@@ -148,6 +151,10 @@ def main() -> None:
         pred.level_roll = "+level" in variant
         if "+nomirror" in variant:  # the fit's depth reading left as it is (model.depth_mirror off)
             pred.depth_mirror = None
+        elif "+mirror@" in variant:  # +mirror@N: runs of at least N frames turned
+            from model.depth_mirror import MirrorSettings
+
+            pred.depth_mirror = replace(MirrorSettings(), min_frames=int(variant.split("+mirror@")[1].split("+")[0]))
         view_rule = PC.still_in_view
         if "+view" in variant and "@" in variant:  # +view@SPEED:SECONDS: other still_in_view limits
             speed, seconds = (float(x) for x in variant.split("@")[1].split(":"))
@@ -160,7 +167,7 @@ def main() -> None:
             pred.level_roll_keep_deg = 0.0  # every degree of the estimate's roll taken out
         t0 = time.perf_counter()
         clips = [] if a.per_clip else None
-        m = evaluate_world(lib, pred, clean=not a.noisy, cameras=cameras, oracle_gravity=variant == "oracle",
+        m = evaluate_world(lib, pred, clean=not a.noisy, seed=a.seed, cameras=cameras, oracle_gravity=variant == "oracle",
                            motion_contacts="+contacts" in variant or variant in ("oracle", "given")
                            or variant.startswith("edges"),
                            keep_planted=not variant.endswith("-planted"), view_contacts="+view" in variant,
