@@ -9,8 +9,8 @@ import contextlib
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -41,9 +41,7 @@ def write_outputs(
     keypoints_dir: Path | None = None,
     keypoints_stem: str | None = None,
     world_alignment: WorldAlignment | None = None,
-    network: str = "",
-    focal: tuple[float, str] | None = None,
-    lens_k1: float | None = None,
+    world_notes: Mapping[str, object] | None = None,
 ) -> tuple[Path, ...]:
     """Export `motion` to every output (and the keypoints as OpenPose JSON), all or nothing.
 
@@ -55,7 +53,7 @@ def write_outputs(
     them after the video. Returns every path written, outputs first.
     """
     return write_people_outputs([PersonOutputs(motion, tuple(outputs), keypoints, keypoints_dir, keypoints_stem,
-                                               world_alignment, network, focal, lens_k1)], units)[0]
+                                               world_alignment, dict(world_notes or {}))], units)[0]
 
 
 @dataclass(frozen=True)
@@ -68,15 +66,10 @@ class PersonOutputs:
     keypoints_dir: Path | None = None
     keypoints_stem: str | None = None
     world_alignment: WorldAlignment | None = None  # how the world frame was found (NPZ metadata)
-    # Which MotioNet lifted it (`MotionReport.network`), kept beside the world frame in the NPZ's
-    # JSON as "network", because the gravity estimate chose it.
-    network: str = ""
-    # The focal length in pixels the clip was read with, and where it came from ("given",
-    # "recorded" in the video file, "scene", "default"): "focal_px" and "focal_from" in the NPZ's JSON.
-    focal: tuple[float, str] | None = None
-    # The radial distortion k1 the scene's edges showed (0: none found), "lens_k1" in the NPZ's
-    # JSON; None when no scene was read.
-    lens_k1: float | None = None
+    # What else the run decided of the camera and the world frame, kept beside it in the NPZ's
+    # JSON `world` block (`MotionReport.world_notes`: the network, the focal length and where it
+    # came from, the lens, the runs read as their depth mirror, the camera the file names).
+    world_notes: Mapping[str, object] = field(default_factory=dict)
 
 
 def write_people_outputs(people: Sequence[PersonOutputs], units: str) -> list[tuple[Path, ...]]:
@@ -93,12 +86,8 @@ def write_people_outputs(people: Sequence[PersonOutputs], units: str) -> list[tu
                 stage = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent))
                 staging.append(stage)
                 world = None if person.world_alignment is None else person.world_alignment.to_dict()
-                if world is not None and person.network:
-                    world["network"] = person.network
-                if world is not None and person.focal is not None:
-                    world["focal_px"], world["focal_from"] = round(float(person.focal[0]), 2), person.focal[1]
-                if world is not None and person.lens_k1 is not None:
-                    world["lens_k1"] = round(float(person.lens_k1), 4)
+                if world is not None:
+                    world.update(person.world_notes)
                 export_motion(person.motion, stage / target.name, units=units, world=world)
                 written = sorted(stage.iterdir(), key=lambda p: (p.name != target.name, p.name))
                 moves.extend((p, target.parent / p.name) for p in written)

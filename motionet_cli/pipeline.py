@@ -206,6 +206,30 @@ class MotionReport:
         the pitch: given (`--focal`) or the scene's walls', not the default or a recorded one."""
         return not (self.focal_is_default or self.focal_recorded)
 
+    def world_notes(self) -> dict:
+        """What the NPZ's JSON keeps beside the world frame (`outputs.PersonOutputs.world_notes`):
+        "network", which MotioNet lifted the clip, where the predictor says; "focal_px" and "focal_from" ("given", "recorded",
+        "scene" or "default"); "lens_k1" where a scene was read (0.0: no lens found);
+        "depth_mirror_s", the runs read as their upright depth mirror, where there are any; and
+        "camera", what the video file names (make, model, lens, recorded focal_35mm), where it
+        names anything."""
+        notes: dict = {}
+        if self.network:
+            notes["network"] = self.network
+        focal_px, focal_from = self.focal
+        notes["focal_px"], notes["focal_from"] = round(float(focal_px), 2), focal_from
+        if self.lens_k1 is not None:
+            notes["lens_k1"] = round(self.lens_k1, 4)
+        if self.depth_mirror_s:
+            notes["depth_mirror_s"] = [[round(start, 3), round(end, 3)] for start, end in self.depth_mirror_s]
+        camera = self.recorded_camera
+        named = {} if camera is None else {k: v for k, v in (("make", camera.make), ("model", camera.model),
+                                                                ("lens", camera.lens_model),
+                                                                ("focal_35mm", camera.focal_35mm)) if v is not None}
+        if named:
+            notes["camera"] = named
+        return notes
+
     @property
     def lens_k1(self) -> float | None:
         """The radial distortion the scene's edges showed (0.0: none clear); None when no scene was read."""
@@ -637,8 +661,7 @@ def run_video(
     t2 = time.perf_counter()
     exported, edit_report = edit_for_export(motion, options)
     outputs = write_outputs(exported, job.outputs, options.units, kp, job.keypoints_dir, job.input.stem,
-                            world_alignment=report.world_alignment, network=report.network, focal=report.focal,
-                            lens_k1=report.lens_k1)
+                            world_alignment=report.world_alignment, world_notes=report.world_notes())
     outputs += write_views(job, motion, kp, report, reporter, video=job.input)
     t3 = time.perf_counter()
 
@@ -701,8 +724,7 @@ def run_video_people(
     edited = [edit_for_export(motion, options) for motion, *_ in estimated]
     people = [PersonOutputs(exported, person_paths(job.outputs, k), kp,
                             None if job.keypoints_dir is None else job.keypoints_dir / f"person{k}",
-                            f"{job.input.stem}_person{k}", report.world_alignment, report.network, report.focal,
-                            report.lens_k1)
+                            f"{job.input.stem}_person{k}", report.world_alignment, report.world_notes())
               for k, (kp, (exported, _), (_, report, *_)) in enumerate(zip(kps, edited, estimated, strict=True),
                                                                        start=1)]
     written = write_people_outputs(people, options.units)
@@ -760,7 +782,7 @@ def run_keypoints(
     t2 = time.perf_counter()
     exported, edit_report = edit_for_export(motion, options)
     outputs = write_outputs(exported, job.outputs, options.units, world_alignment=report.world_alignment,
-                            network=report.network, focal=report.focal, lens_k1=report.lens_k1)
+                            world_notes=report.world_notes())
     outputs += write_views(job, motion, kp, report, reporter)
     t3 = time.perf_counter()
     return PipelineResult(

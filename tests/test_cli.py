@@ -599,6 +599,7 @@ def test_the_focal_length_a_phone_recorded_in_the_video_is_used(tmp_path, capsys
     assert f"{expected:.0f} px (recorded in the file: 26 mm equivalent, {lens})" in stdout
     world = json.loads(out.with_suffix(".json").read_text())["world"]
     assert world["focal_from"] == "recorded" and world["focal_px"] == pytest.approx(expected, abs=0.01)
+    assert world["camera"] == {"make": "Apple", "model": "iPhone 16", "lens": lens, "focal_35mm": 26.0}
     code, stdout, _ = run(capsys, "video", clip, "-o", out, "--focal", "1390")
     assert code == 0 and predictor.calls[-1]["focal_px"] == 1390.0 and "1390 px (--focal)" in stdout
 

@@ -338,7 +338,8 @@ def test_the_npz_json_names_the_network_beside_the_world_frame(tmp_path):
     from model.postprocess.world import WorldAlignment
 
     align = WorldAlignment.identity()
-    O.write_outputs(_motion(), [tmp_path / "high.npz"], "cm", world_alignment=align, network="high-view")
+    O.write_outputs(_motion(), [tmp_path / "high.npz"], "cm", world_alignment=align,
+                    world_notes={"network": "high-view"})
     O.write_outputs(_motion(), [tmp_path / "plain.npz"], "cm", world_alignment=align)
     assert json.loads((tmp_path / "high.json").read_text())["world"]["network"] == "high-view"
     assert "network" not in json.loads((tmp_path / "plain.json").read_text())["world"]
@@ -352,12 +353,37 @@ def test_the_npz_json_gives_the_lens_distortion_the_scene_showed(tmp_path):
     from model.postprocess.world import WorldAlignment
 
     align = WorldAlignment.identity()
-    O.write_outputs(_motion(), [tmp_path / "bent.npz"], "cm", world_alignment=align, lens_k1=-0.095)
-    O.write_outputs(_motion(), [tmp_path / "straight.npz"], "cm", world_alignment=align, lens_k1=0.0)
+    O.write_outputs(_motion(), [tmp_path / "bent.npz"], "cm", world_alignment=align, world_notes={"lens_k1": -0.095})
+    O.write_outputs(_motion(), [tmp_path / "straight.npz"], "cm", world_alignment=align, world_notes={"lens_k1": 0.0})
     O.write_outputs(_motion(), [tmp_path / "none.npz"], "cm", world_alignment=align)
     assert json.loads((tmp_path / "bent.json").read_text())["world"]["lens_k1"] == -0.095
     assert json.loads((tmp_path / "straight.json").read_text())["world"]["lens_k1"] == 0.0
     assert "lens_k1" not in json.loads((tmp_path / "none.json").read_text())["world"]
+
+
+def test_the_report_says_what_the_npz_keeps_beside_the_world_frame():
+    """`MotionReport.world_notes`: the network and focal length always; the lens only where a
+    scene was read; the depth-mirror runs and the camera the file names only where there are
+    any, rounded as the JSON keeps them."""
+    from dataclasses import replace
+
+    from detectors.video_metadata import RecordedCamera
+    from model.lens_distortion import LensDistortion
+
+    report = _result().report
+    assert report.world_notes() == {"focal_px": 800.0, "focal_from": "default"}
+    phone = RecordedCamera(make="Apple", model="iPhone 16", lens_model="iPhone 16 back camera 5.96mm f/1.6",
+                           focal_35mm=26.0)
+    full = replace(report, network="high-view", focal_px=462.2222, focal_is_default=False, focal_recorded=True,
+                   focal_35mm=26.0, recorded_camera=phone, scene_lens=LensDistortion(k1=-0.09512, chains=3),
+                   depth_mirror_s=((1.0, 3.0333333),))
+    assert full.world_notes() == {
+        "network": "high-view", "focal_px": 462.22, "focal_from": "recorded", "lens_k1": -0.0951,
+        "depth_mirror_s": [[1.0, 3.033]],
+        "camera": {"make": "Apple", "model": "iPhone 16", "lens": "iPhone 16 back camera 5.96mm f/1.6", "focal_35mm": 26.0},
+    }
+    assert replace(report, recorded_camera=RecordedCamera()).world_notes() == report.world_notes()
+    assert replace(report, recorded_camera=RecordedCamera(model="Pixel 9")).world_notes()["camera"] == {"model": "Pixel 9"}
 
 
 def test_write_outputs_is_all_or_nothing(tmp_path, monkeypatch):
