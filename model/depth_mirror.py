@@ -53,6 +53,11 @@ def depth_mirror(directions: np.ndarray, rays: np.ndarray) -> np.ndarray:
     return directions - 2.0 * np.sum(directions * rays, axis=-1, keepdims=True) * rays
 
 
+def _root_rays(joints: np.ndarray) -> np.ndarray:
+    """Unit camera rays `(T, 3)` through the root of camera-frame `joints (T, 17, 3)`."""
+    return joints[:, 0] / np.maximum(np.linalg.norm(joints[:, 0], axis=-1, keepdims=True), 1e-9)
+
+
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=-1), -1.0, 1.0)))
 
@@ -63,7 +68,7 @@ def mirror_runs(network_joints: np.ndarray, fitted_joints: np.ndarray, up: np.nd
     its depth mirror: the network's torso (`network_joints (T, 17, 3)`, camera frame, any
     unit) near the image plane, the fit's (`fitted_joints`) well out of it, and the mirror at
     least `min_gain_deg` nearer world `up (3,)` (camera frame) than the fit."""
-    rays = fitted_joints[:, 0] / np.maximum(np.linalg.norm(fitted_joints[:, 0], axis=-1, keepdims=True), 1e-9)
+    rays = _root_rays(fitted_joints)
     fitted = S.torso_directions(fitted_joints)
     network_depth = np.abs(np.sum(S.torso_directions(network_joints) * rays, axis=-1))
     fitted_depth = np.abs(np.sum(fitted * rays, axis=-1))
@@ -80,7 +85,7 @@ def mirrored(root_rotations: np.ndarray, fitted_joints: np.ndarray, runs: list[t
     about its root so that its torso becomes its depth mirror (`depth_mirror`). The turn grows
     over `taper_frames` at each end of a run that lies inside the clip and is zero outside, so
     the motion stays continuous for the fit that starts from it."""
-    rays = fitted_joints[:, 0] / np.maximum(np.linalg.norm(fitted_joints[:, 0], axis=-1, keepdims=True), 1e-9)
+    rays = _root_rays(fitted_joints)
     torso = S.torso_directions(fitted_joints)
     mirror = depth_mirror(torso, rays)
     axis = np.cross(torso, mirror)

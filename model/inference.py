@@ -20,6 +20,7 @@ onnxruntime from ONNX_MIN_FRAMES model frames on (staying on torch if onnxruntim
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
 from typing import Callable
@@ -292,9 +293,7 @@ class Predictor:
         if not after <= self.depth_mirror.max_residual_ratio * before:
             return first
         self.last_depth_mirror = runs
-        from dataclasses import replace
-
-        return replace(second, reprojection_before=first.reprojection_before)  # from the network's outputs
+        return dataclasses.replace(second, reprojection_before=first.reprojection_before)  # from the network's outputs
 
     @torch.no_grad()
     def _predict_batch(self, uv: np.ndarray, confidence: np.ndarray, net: MotioNet,

@@ -79,11 +79,16 @@ def quat_from_rotation_vector(v: torch.Tensor) -> torch.Tensor:
     return torch.cat([torch.cos(0.5 * angle), v * k], dim=-1)
 
 
-def _project(bones: torch.Tensor, quats: torch.Tensor, depth: torch.Tensor, root_uv: torch.Tensor) -> torch.Tensor:
-    """Normalised image coordinates `(T, 17, 2)` of the FK joints, the root on its observed 2D
-    ray `root_uv (T, 2)` at `depth (T,)`."""
+def _joints_on_ray(bones: torch.Tensor, quats: torch.Tensor, depth: torch.Tensor, root_uv: torch.Tensor) -> torch.Tensor:
+    """Camera-frame FK joints `(T, 17, 3)`, the root on its observed 2D ray `root_uv (T, 2)` at
+    `depth (T,)`: where the fit places the body."""
     root = torch.cat([root_uv * depth[:, None], -depth[:, None]], dim=-1)
-    joints = K.forward_kinematics(bones, K.expand_rotations(quats), root)
+    return K.forward_kinematics(bones, K.expand_rotations(quats), root)
+
+
+def _project(bones: torch.Tensor, quats: torch.Tensor, depth: torch.Tensor, root_uv: torch.Tensor) -> torch.Tensor:
+    """Normalised image coordinates `(T, 17, 2)` of the FK joints (`_joints_on_ray`)."""
+    joints = _joints_on_ray(bones, quats, depth, root_uv)
     return joints[..., :2] / (-joints[..., 2:]).clamp_min(1e-3)
 
 
@@ -95,10 +100,9 @@ def camera_joints(bones: np.ndarray, quats: np.ndarray, depth: np.ndarray, uv: n
     uv_t = torch.as_tensor(uv, dtype=torch.float32)
     valid = torch.as_tensor(confidence) > 0
     root_uv = fill_missing_root(uv_t[None, :, 0], valid[None, :, 0])[0]
-    d = torch.as_tensor(depth, dtype=torch.float32).clamp_min(1e-3)
-    root = torch.cat([root_uv * d[:, None], -d[:, None]], dim=-1)
-    q = Q.qnormalize(torch.as_tensor(quats, dtype=torch.float32))
-    joints = K.forward_kinematics(torch.as_tensor(bones, dtype=torch.float32), K.expand_rotations(q), root)
+    joints = _joints_on_ray(torch.as_tensor(bones, dtype=torch.float32),
+                            Q.qnormalize(torch.as_tensor(quats, dtype=torch.float32)),
+                            torch.as_tensor(depth, dtype=torch.float32).clamp_min(1e-3), root_uv)
     return joints.double().numpy()
 
 
