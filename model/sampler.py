@@ -60,6 +60,33 @@ class SamplerConfig:
     # falling at all the data). Legs, root and contacts stay the first clip's, so the contact
     # labels stay true. 0 draws no random number, keeping older streams.
     upper_body_swap_probability: float = 0.0
+    # Playback speed of each window, log-uniform in (slowest, fastest): a window of n frames is
+    # resampled from about n x speed frames of its clip (`retimed`), so the same motion is seen
+    # done faster or slower, as another performer would do it. None draws no random number,
+    # keeping older streams.
+    tempo: tuple[float, float] | None = None
+
+
+def retimed(rotations: np.ndarray, root: np.ndarray, contacts: np.ndarray, frames: int):
+    """A window `rotations (T, J, 4)`, `root (T, 3)`, `contacts (T, 2)` resampled to `frames`
+    frames spread evenly over the same span: the motion played at (T - 1) / (frames - 1) times
+    its speed. Rotations are interpolated per joint by normalised lerp of the neighbouring
+    frames' quaternions, sign-aligned (within a frame step the angles are small, so this is
+    slerp to well under 0.1 %; `tests/test_sampler_tempo.py`), the root linearly, and a contact
+    is the nearest frame's."""
+    n = rotations.shape[0]
+    if frames == n:
+        return rotations, root, contacts
+    t = np.linspace(0.0, n - 1.0, frames)
+    i0 = np.minimum(np.floor(t).astype(int), n - 1)
+    i1 = np.minimum(i0 + 1, n - 1)
+    w = (t - i0)[:, None]
+    q0, q1 = rotations[i0], rotations[i1]
+    q1 = np.where((np.sum(q0 * q1, axis=-1) < 0.0)[..., None], -q1, q1)
+    q = (1.0 - w[..., None]) * q0 + w[..., None] * q1
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    r = (1.0 - w) * root[i0] + w * root[i1]
+    return q.astype(rotations.dtype), r.astype(root.dtype), contacts[np.rint(t).astype(int)]
 
 
 @dataclass(frozen=True)
@@ -177,23 +204,37 @@ class Sampler:
         frames = min(frames, int(self.lengths.max()))
         self.last_frames = frames
         parts = []
+        longest = int(self.lengths.max() if pool is None else self.lengths[pool].max())
         for _ in range(batch_size):
-            clip, start = self._pick(frames, pool)
-            parts.append(self._prepare(clip, slice(start, start + frames)))
+            span = self._tempo_span(frames, longest)
+            clip, start = self._pick(span, pool)
+            parts.append(self._prepare(clip, slice(start, start + span), frames))
         return self._assemble(parts, clean)
+
+    def _tempo_span(self, frames: int, longest: int) -> int:
+        """Frames of the clip that a window of `frames` is played from (`config.tempo`): `frames`
+        itself without a tempo; never more than the `longest` clip that may be drawn."""
+        if self.config.tempo is None:
+            return frames
+        lo, hi = self.config.tempo
+        speed = float(np.exp(self.rng.uniform(np.log(lo), np.log(hi))))
+        return int(min(max(round((frames - 1) * speed) + 1, 2), longest))
 
     def sample_clip(self, clip: LibraryClip, clean: bool) -> Batch:
         """The whole clip as one sample (for evaluation: use a config without augmentation)."""
         self.last_frames = clip.num_frames
         return self._assemble([self._prepare(clip, slice(0, clip.num_frames))], clean)
 
-    def _prepare(self, clip: LibraryClip, window: slice):
-        """One sample's rotations, root (units), contacts, bones (units) and metres per unit."""
+    def _prepare(self, clip: LibraryClip, window: slice, frames: int | None = None):
+        """One sample's rotations, root (units), contacts, bones (units) and metres per unit;
+        `frames`: the window resampled to this many frames (`retimed`), None keeps its own."""
         rot, root, con = clip.rotations[window], clip.root_positions[window], clip.contacts[window]
         p_swap = self.config.upper_body_swap_probability
         if p_swap > 0 and self.rng.random() < p_swap:
             donor, start = self._pick(rot.shape[0])
             rot = with_upper_body(rot, donor.rotations[start:start + rot.shape[0]])
+        if frames is not None and frames != rot.shape[0]:
+            rot, root, con = retimed(rot, root, con, frames)
         if self.config.hold_probability > 0 and self.rng.random() < self.config.hold_probability:
             k = int(self.rng.integers(rot.shape[0]))
             rot, root, con = (np.repeat(a[k:k + 1], a.shape[0], axis=0) for a in (rot, root, con))

@@ -46,6 +46,8 @@ class ViewTrainConfig:
     # (`SamplerConfig.upper_body_swap_probability`): new poses, while the root, the legs, the
     # world up and the contact labels stay the first window's, so every label stays true.
     upper_body_swap: float = 0.0
+    # Playback speeds the windows are drawn at (`SamplerConfig.tempo`); None: as recorded.
+    tempo: tuple[float, float] | None = None
 
 
 def rectified(batch: Batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -63,12 +65,13 @@ def rectified(batch: Batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
 
 
 def _sampler(library: MotionLibrary, cameras: C.CameraRanges, seed: int, evaluation: bool = False,
-             hold_probability: float = 0.0, upper_body_swap: float = 0.0) -> Sampler:
+             hold_probability: float = 0.0, upper_body_swap: float = 0.0,
+             tempo: tuple[float, float] | None = None) -> Sampler:
     if evaluation:  # fixed, unaugmented skeletons: each clip as recorded
         cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0, camera=cameras)
     else:
         cfg = SamplerConfig(camera=cameras, hold_probability=hold_probability,
-                            upper_body_swap_probability=upper_body_swap)
+                            upper_body_swap_probability=upper_body_swap, tempo=tempo)
     return Sampler(library, cfg, seed=seed)
 
 
@@ -185,7 +188,7 @@ def train(library: MotionLibrary, out: Path, config: ViewTrainConfig = ViewTrain
     torch.manual_seed(config.seed)
     hold = task.hold_probability if config.hold_probability is None else config.hold_probability
     sampler = _sampler(library, config.cameras, config.seed, hold_probability=hold,
-                       upper_body_swap=config.upper_body_swap)
+                       upper_body_swap=config.upper_body_swap, tempo=config.tempo)
     net = task.net(net_config)
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=1e-4)
     step, elapsed = 0, 0.0
@@ -236,7 +239,7 @@ def train(library: MotionLibrary, out: Path, config: ViewTrainConfig = ViewTrain
     net.eval()
     metadata = {"task": task.name, "steps": step, "minutes": elapsed / 60, "cameras": repr(config.cameras),
                 "hold_probability": hold, "upper_body_swap": config.upper_body_swap,
-                "init_from": str(init_from) if init_from else None,
+                "tempo": list(config.tempo) if config.tempo else None, "init_from": str(init_from) if init_from else None,
                 "training_clips": len(library.clips), "training_frames": library.num_frames}
     if val_library is not None:
         metadata["validation"] = task.score(net, val_library)
@@ -268,16 +271,26 @@ def main(argv: list[str] | None = None) -> None:
                     help="share of still windows (default: the task's, 0.25 for gravity, 0 for contacts)")
     ap.add_argument("--upper-body-swap", type=float, default=0.0, metavar="P",
                     help="share of windows whose spine, head and arms come from a second window (default 0)")
+    ap.add_argument("--tempo", default=None, metavar="SLOWEST,FASTEST",
+                    help="play the windows at speeds drawn log-uniform in this range, e.g. 0.8,1.25 (default: as recorded)")
     a = ap.parse_args(argv)
     if not 0.0 <= a.upper_body_swap <= 1.0:
         ap.error(f"--upper-body-swap must lie in [0, 1], got {a.upper_body_swap:g}")
+    tempo = None
+    if a.tempo:
+        try:
+            tempo = tuple(float(x) for x in a.tempo.split(","))
+        except ValueError:
+            tempo = ()
+        if len(tempo) != 2 or not 0.0 < tempo[0] <= tempo[1]:
+            ap.error(f"--tempo must be two speeds SLOWEST,FASTEST with 0 < SLOWEST <= FASTEST, got {a.tempo!r}")
     torch.set_num_threads(a.threads)
     cache = Path(a.cache) if a.cache else None
     lib = build_library([Path(p) for p in a.data], cache_dir=cache)
     val = build_library([Path(p) for p in a.val], cache_dir=cache) if a.val else None
     task = TASKS[a.task]
     cfg = ViewTrainConfig(steps=a.steps, batch_size=a.batch_size, lr=a.lr, minutes=a.minutes, seed=a.seed,
-                          hold_probability=a.hold_probability, upper_body_swap=a.upper_body_swap)
+                          hold_probability=a.hold_probability, upper_body_swap=a.upper_body_swap, tempo=tempo)
     train(lib, Path(a.out), cfg, ViewNetConfig(channels=a.channels, dilations=tuple(int(d) for d in a.dilations.split(","))),
           resume=a.resume, val_library=val,
           log=lambda s: print(s, flush=True), init_from=Path(a.init_from) if a.init_from else None,
