@@ -47,6 +47,9 @@ Variants (all with the shipped MotioNet weights and the 2D fit):
         [--contact-thresholds 0.5,0.3] [--every N] [--max-clips N] [--noisy] [--per-clip] \
         [--focal-scale R[,R2]] [--off-centre U,V] --json bench/results/world.json
 
+Runs that differ only in `--seed` are summarised over the draws by `bench/world_draws.py` (one draw of
+57 cameras can hinge on one clip, bench/RESULTS.md 34).
+
 `--focal-scale` fixes the lens class (bench/RESULTS.md 28 and 30: 1.587 a phone's main camera,
 1.389 one with a stabilisation crop, 1.613 a webcam, 0.794 a phone's 2x camera, each read with
 the default diagonal); `--off-centre` where the subject may sit (RESULTS 29).
