@@ -24,6 +24,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from . import skeleton as S
+from .gravity import angle_deg
 
 
 @dataclass(frozen=True)
@@ -58,10 +59,6 @@ def _root_rays(joints: np.ndarray) -> np.ndarray:
     return joints[:, 0] / np.maximum(np.linalg.norm(joints[:, 0], axis=-1, keepdims=True), 1e-9)
 
 
-def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=-1), -1.0, 1.0)))
-
-
 def mirror_runs(network_joints: np.ndarray, fitted_joints: np.ndarray, up: np.ndarray,
                 settings: MirrorSettings = MirrorSettings()) -> list[tuple[int, int]]:
     """Runs `[(start, end), ...]` (end exclusive) of frames whose fitted torso should be read as
@@ -73,7 +70,7 @@ def mirror_runs(network_joints: np.ndarray, fitted_joints: np.ndarray, up: np.nd
     network_depth = np.abs(np.sum(S.torso_directions(network_joints) * rays, axis=-1))
     fitted_depth = np.abs(np.sum(fitted * rays, axis=-1))
     up = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
-    gain = _angle_deg(fitted, up[None]) - _angle_deg(depth_mirror(fitted, rays), up[None])
+    gain = angle_deg(fitted, up[None]) - angle_deg(depth_mirror(fitted, rays), up[None])
     wanted = (network_depth < settings.undecided) & (fitted_depth > settings.decided) & (gain >= settings.min_gain_deg)
     edges = np.flatnonzero(np.diff(np.concatenate([[0], wanted.astype(np.int8), [0]])))
     return [(int(s), int(e)) for s, e in zip(edges[::2], edges[1::2]) if e - s >= settings.min_frames]

@@ -43,8 +43,9 @@ from .library import MODEL_FPS
 from .motion import Motion, transform_motion
 from .quaternion import np_qcontinuous
 from .network import MotioNet, fold_batch_norm, receptive_field
+from . import depth_mirror as DM
 from .depth_mirror import MirrorSettings
-from .refine import RefineConfig, RefinedMotion, refine_to_keypoints
+from .refine import RefineConfig, RefinedMotion, camera_joints, frame_residuals, refine_to_keypoints
 from .lens_distortion import LensDistortion, straightened, undistort
 from .scene_focal import SceneFocal, scene_focal
 from .scene_lines import LineSegments, SceneVertical, scene_vertical
@@ -274,9 +275,6 @@ class Predictor:
         finds (`model.depth_mirror`), where the second fit reprojects about as well over them
         (bench/RESULTS.md 33); else `first`. `last_depth_mirror`: the runs turned and kept,
         `[(start, end), ...]` frames at MODEL_FPS, [] when none."""
-        from . import depth_mirror as DM
-        from .refine import camera_joints, frame_residuals
-
         self.last_depth_mirror = []
         fitted = camera_joints(first.bones, first.quats, first.depth, uv, confidence)
         runs = DM.mirror_runs(camera_joints(*network, uv, confidence), fitted, up, self.depth_mirror)
