@@ -61,7 +61,7 @@ class LensDistortion:
         """One line for the run's summary (only meaningful when `found`)."""
         kind = "barrel" if self.k1 < 0 else "pincushion"
         return (f"{kind} distortion k1 {self.k1:+.3f} (corners moved {100 * abs(self.k1):.1f}% of the half-diagonal), "
-                f"read from {self.chains} bent edges and taken out of them and of the keypoints")
+                f"read from {self.chains} bent edges of the scene and taken out of them and of the keypoints")
 
 
 def _centred(px: np.ndarray, image_size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, float]:

@@ -50,25 +50,36 @@ def _focal_note(r) -> str:
     return f" (default: image diagonal; pass --focal if known, e.g. --focal {PHONE_MAIN_CAMERA_MM:g}mm for a phone's main camera)"
 
 
-def _camera_label(given: tuple[str, ...], from_lines: tuple[str, ...], focal_known: bool) -> str:
-    """"camera (...)": where each of the pitch and roll came from: the user (--camera-pitch /
-    --camera-roll), the scene's vertical edges (the pitch only with --focal; without it the
-    edges bound the estimated pitch), or the gravity estimate."""
-    def source(angle: str) -> str:
-        if angle in given:
-            return "given"
-        if angle in from_lines:
-            return "from the scene's edges" if angle == "roll" or focal_known else "bounded by the scene's edges"
-        return "estimated"
+# Labels stay this short so that the values keep most of an 80-column terminal (the summary's
+# label column is as wide as its longest label); where a value came from goes in the value.
+MAX_LABEL_CHARS = 25
 
-    order = ("given", "from the scene's edges", "bounded by the scene's edges", "estimated")
-    first, second = sorted(("pitch", "roll"), key=lambda a: order.index(source(a)))
-    if source(first) == source(second):
-        return f"camera ({source(first)})"
-    then = source(second)
-    if "the scene's edges" in source(first):
-        then = then.replace("the scene's edges", "them")
-    return f"camera ({first} {source(first)}, {second} {then})"
+
+def _angle_source(angle: str, given: tuple[str, ...], from_lines: tuple[str, ...], focal_known: bool) -> str:
+    """Where the camera's "pitch" or "roll" came from: the user (--camera-pitch / --camera-roll),
+    the scene's vertical edges (the pitch only with a known focal length; without one the edges
+    bound the estimated pitch), or the gravity estimate."""
+    if angle in given:
+        return "given"
+    if angle in from_lines:
+        return "from the scene's edges" if angle == "roll" or focal_known else "bounded by the scene's edges"
+    return "estimated"
+
+
+def _camera_line(gravity, given: tuple[str, ...], from_lines: tuple[str, ...], focal_known: bool,
+                 floor_angle_deg: float) -> str:
+    """The camera row: each angle with its source, the fitted floor's angle to that up, and the
+    flags for the angles the user may know better than the estimate (as for --focal)."""
+    pitch = _angle_source("pitch", given, from_lines, focal_known)
+    roll = _angle_source("roll", given, from_lines, focal_known)
+    line = f"pitch {gravity.pitch_deg:+.1f}° (+ looks down; {pitch}), roll {gravity.roll_deg:+.1f}° ({roll})"
+    if floor_angle_deg == floor_angle_deg:  # not NaN: a floor was fitted too
+        line += f"; floor plane {floor_angle_deg:.1f}° from it"
+    settled = given + tuple(a for a in from_lines if a == "roll" or focal_known)
+    missing = [name for name in ("pitch", "roll") if name not in settled]
+    if missing:
+        line += f"; pass {' / '.join(f'--camera-{name}' for name in missing)} if known"
+    return line
 
 
 def _seconds(s: float) -> str:
@@ -159,19 +170,11 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
                 how += ", level from the lowest ankle (no contacts)"
         rows.append(("space", "world, floor at y = 0" + (f" ({how})" if how else "")))
         if gravity is not None:
-            line = f"pitch {gravity.pitch_deg:+.1f}° (+ looks down), roll {gravity.roll_deg:+.1f}°"
-            agree = getattr(r.world_alignment, "floor_gravity_angle_deg", float("nan"))
-            if agree == agree:  # not NaN: a floor was fitted too
-                line += f"; floor plane {agree:.1f}° from it"
-            from_lines = tuple(getattr(gravity, "from_lines", ()))
-            settled = given + tuple(a for a in from_lines if a == "roll" or r.focal_known)
-            missing = [name for name in ("pitch", "roll") if name not in settled]
-            if missing:  # as for --focal: the user may know better than the estimate
-                line += f" (pass {' / '.join(f'--camera-{name}' for name in missing)} if known)"
-            rows.append((_camera_label(given, from_lines, r.focal_known), line))
+            rows.append(("camera", _camera_line(gravity, given, tuple(getattr(gravity, "from_lines", ())), r.focal_known,
+                                                getattr(r.world_alignment, "floor_gravity_angle_deg", float("nan")))))
         lens = getattr(r, "scene_lens", None)
         if lens is not None and lens.found:
-            rows.append(("lens (from the scene's edges)", lens.summary()))
+            rows.append(("lens", lens.summary()))
         scene = getattr(r, "scene_vertical", None)
         if scene is not None:
             rows.append(("scene edges", scene.summary()))

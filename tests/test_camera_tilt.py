@@ -101,7 +101,7 @@ def test_the_predictor_uses_the_given_tilt_for_world_up_and_the_network(monkeypa
 def test_the_command_line_reports_the_given_tilt(tmp_path, capsys, monkeypatch):
     """`motionet keypoints ... --camera-pitch 40 --camera-roll 0`: the world frame stands on the
     given up (the NPZ JSON's gravity says so, and which angles were given), the summary says
-    "camera (given)"; bad values and --camera-space are refused in one line."""
+    the camera's angles were given; bad values and --camera-space are refused in one line."""
     from motionet_cli.app import main
     from test_cli_fakes import FakePredictor, install_fake_predictor, write_openpose_folder
 
@@ -116,7 +116,8 @@ def test_the_command_line_reports_the_given_tilt(tmp_path, capsys, monkeypatch):
     assert world["gravity"]["pitch_deg"] == pytest.approx(40.0) and world["gravity"]["roll_deg"] == pytest.approx(0.0)
     np.testing.assert_allclose(world["ground_normal_camera"], C.up_from_pitch_roll(40.0, 0.0), atol=1e-6)
     text = " ".join(captured.out.split())  # the summary table wraps long values
-    assert "camera (given) pitch +40.0°" in text and "up from the given camera tilt" in text
+    assert "camera pitch +40.0° (+ looks down; given), roll +0.0° (given)" in text
+    assert "up from the given camera tilt" in text
     for args, word in ((["--camera-pitch", "90"], "--camera-pitch"), (["--camera-roll", "-200"], "--camera-roll"),
                        (["--camera-pitch", "0", "--camera-space"], "--camera-space")):
         code = main(["keypoints", str(folder), "-o", str(tmp_path / "x.bvh"), "--fps", "30", *args])

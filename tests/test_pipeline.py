@@ -511,15 +511,16 @@ def test_summary_says_where_world_up_came_from():
     still = replace(align, level_from="still ankles")
     rows_still = dict(summary_rows(_result(report=replace(report, world_alignment=still))))
     assert rows_still["space"].endswith("level from where a still foot stands (no contacts))")
-    assert rows["camera (estimated)"] == "pitch +35.0° (+ looks down), roll +0.0° (pass --camera-pitch / --camera-roll if known)"
+    assert rows["camera"] == ("pitch +35.0° (+ looks down; estimated), roll +0.0° (estimated); "
+                             "pass --camera-pitch / --camera-roll if known")
     assert rows["foot contacts"].startswith("40 (frame, foot) from the network, 25 added")
     align = replace(align, contact_frames_used=12, floor_gravity_angle_deg=3.25)
     rows = dict(summary_rows(_result(report=replace(report, world_alignment=align))))
     assert rows["space"].endswith("(up from the estimated gravity, level from the foot contacts)")
-    assert rows["camera (estimated)"].endswith("floor plane 3.2° from it (pass --camera-pitch / --camera-roll if known)")
+    assert rows["camera"].endswith("; floor plane 3.2° from it; pass --camera-pitch / --camera-roll if known")
     align = replace(WorldAlignment.identity(), ground_method="camera_up")
     rows = dict(summary_rows(_result(report=replace(report, world_alignment=align))))
-    assert "no gravity estimate" in rows["space"] and "camera (estimated)" not in rows
+    assert "no gravity estimate" in rows["space"] and "camera" not in rows
     assert "feet on the floor" not in rows  # no planted report: nothing said
     assert "network" not in rows  # the default network goes unsaid
     rows = dict(summary_rows(_result(report=replace(report, network="high-view"))))
@@ -528,16 +529,16 @@ def test_summary_says_where_world_up_came_from():
     from model.camera_tilt import CameraTilt
     from model.gravity import with_known_tilt
 
-    for tilt, label, how in ((CameraTilt(35.0, 0.0), "camera (given)", "up from the given camera tilt"),
-                             (CameraTilt(pitch_deg=35.0), "camera (pitch given, roll estimated)",
-                              "up from the given camera pitch and the estimate"),
-                             (CameraTilt(roll_deg=0.0), "camera (roll given, pitch estimated)",
-                              "up from the given camera roll and the estimate")):
+    for tilt, sources, how in ((CameraTilt(35.0, 0.0), ("given", "given"), "up from the given camera tilt"),
+                               (CameraTilt(pitch_deg=35.0), ("given", "estimated"),
+                                "up from the given camera pitch and the estimate"),
+                               (CameraTilt(roll_deg=0.0), ("estimated", "given"),
+                                "up from the given camera roll and the estimate")):
         given = replace(WorldAlignment.identity(), ground_method="gravity",
                         gravity=with_known_tilt(GravityEstimate.from_up(up), tilt))
         rows = dict(summary_rows(_result(report=replace(report, world_alignment=given, network="high-view"))))
-        hint = {2: "", 1: f" (pass --camera-{'roll' if 'pitch' in tilt.given else 'pitch'} if known)"}[len(tilt.given)]
-        assert rows[label] == "pitch +35.0° (+ looks down), roll +0.0°" + hint and "camera (estimated)" not in rows
+        hint = {2: "", 1: f"; pass --camera-{'roll' if 'pitch' in tilt.given else 'pitch'} if known"}[len(tilt.given)]
+        assert rows["camera"] == f"pitch +35.0° (+ looks down; {sources[0]}), roll +0.0° ({sources[1]})" + hint
         assert rows["space"].startswith(f"world, floor at y = 0 ({how}, ")
         expected = "given" if "pitch" in tilt.given else "estimated"
         assert rows["network"] == f"the high-view network (camera {expected} to look down more than 30°)"
@@ -550,13 +551,53 @@ def test_summary_says_where_world_up_came_from():
     edged = replace(WorldAlignment.identity(), ground_method="gravity",
                     gravity=with_scene_vertical(GravityEstimate.from_up(up), found, focal_known=False))
     rows = dict(summary_rows(_result(report=replace(report, world_alignment=edged, scene_vertical=found))))
-    assert rows["camera (roll from the scene's edges, pitch bounded by them)"] == \
-        "pitch +0.5° (+ looks down), roll +0.0° (pass --camera-pitch if known)"
+    assert rows["camera"] == ("pitch +0.5° (+ looks down; bounded by the scene's edges), roll +0.0° (from the "
+                              "scene's edges); pass --camera-pitch if known")
     assert rows["space"].startswith("world, floor at y = 0 (up from the estimated gravity and the scene's vertical edges, ")
     assert rows["scene edges"] == "40 vertical edges in 7 of 8 frames (agreeing within 0.3°)"
     unused = SceneVertical(None, frames_read=8, why_not="too few vertical edges")
     rows = dict(summary_rows(_result(report=replace(report, scene_vertical=unused))))
     assert rows["scene edges"] == "not used: too few vertical edges"
+
+
+def test_summary_labels_leave_an_80_column_terminal_to_the_values():
+    """The label column is as wide as its longest label, so every label is short (where a value
+    came from is said in the value): a summary with the optional rows printed at 80 columns (a
+    plain terminal, a CI log) gives the values at least 50 of them."""
+    import re
+    from dataclasses import replace
+
+    from rich.console import Console
+
+    from model.gravity import GravityEstimate, with_scene_vertical
+    from model.lens_distortion import LensDistortion
+    from model.postprocess.contacts import ContactReport
+    from model.postprocess.world import WorldAlignment
+    from model.scene_focal import SceneFocal
+    from model.scene_lines import SceneVertical
+    from motionet_cli.summary import MAX_LABEL_CHARS, render_summary
+
+    up = np.array([0.0, np.cos(np.deg2rad(35.0)), np.sin(np.deg2rad(35.0))])
+    found = SceneVertical(up=np.array([0.0, 1.0, 0.0]), pitch_deg=0.0, roll_deg=0.0, edges=40, frames_used=7,
+                          frames_read=8, spread_deg=0.3)
+    align = replace(WorldAlignment.identity(), ground_method="gravity", contact_frames_used=12,
+                    floor_gravity_angle_deg=3.0,
+                    gravity=with_scene_vertical(GravityEstimate.from_up(up), found, focal_known=False))
+    report = replace(_result().report, world_alignment=align, contact_report=ContactReport(40, 25), network="high-view",
+                     scene_vertical=found, scene_lens=LensDistortion(k1=-0.095, chains=14, cost_share=0.2),
+                     scene_focal=SceneFocal(None, 800.0, frames_read=8, why_not="no two wall directions at right angles"),
+                     depth_mirror_s=((1.0, 3.0),))
+    result = _result(report=report, person_choice="person 1 of 3 tracks", source="blazepose: person 1 of 3 tracks",
+                     keypoints_dir=Path("clip_keypoints"))
+    labels = [label for label, _ in summary_rows(result)]
+    assert {"camera", "lens", "scene edges", "focal from the scene", "network", "depth reading"} <= set(labels)
+    assert max(len(label) for label in labels) <= MAX_LABEL_CHARS, labels
+    console = Console(width=80, record=True, color_system=None)
+    console.print(render_summary(result))
+    lines = console.export_text().splitlines()
+    row = next(line for line in lines if line.lstrip().startswith("camera "))
+    value_starts = re.search(r"camera +", row).end()
+    assert 80 - value_starts >= 50, row
 
 
 def test_summary_says_where_the_focal_length_came_from():
@@ -603,17 +644,17 @@ def test_summary_names_the_lens_distortion_taken_out_of_the_scene():
     report = _result().report
     bent = replace(report, scene_lens=LensDistortion(k1=-0.095, chains=14, cost_share=0.2))
     rows = dict(summary_rows(_result(report=bent)))
-    assert rows["lens (from the scene's edges)"] == (
+    assert rows["lens"] == (
         "barrel distortion k1 -0.095 (corners moved 9.5% of the half-diagonal), read from 14 bent edges "
-        "and taken out of them and of the keypoints")
+        "of the scene and taken out of them and of the keypoints")
     assert bent.lens_k1 == -0.095
     pincushion = replace(report, scene_lens=LensDistortion(k1=0.05, chains=9, cost_share=0.3))
-    assert dict(summary_rows(_result(report=pincushion)))["lens (from the scene's edges)"].startswith(
+    assert dict(summary_rows(_result(report=pincushion)))["lens"].startswith(
         "pincushion distortion k1 +0.050 (corners moved 5.0%")
     straight = replace(report, scene_lens=LensDistortion(chains=3))
-    assert "lens (from the scene's edges)" not in dict(summary_rows(_result(report=straight)))
+    assert "lens" not in dict(summary_rows(_result(report=straight)))
     assert straight.lens_k1 == 0.0 and report.lens_k1 is None
-    assert "lens (from the scene's edges)" not in dict(summary_rows(_result()))
+    assert "lens" not in dict(summary_rows(_result()))
 
 
 def test_summary_says_how_far_the_feet_moved_the_depth():

@@ -218,15 +218,25 @@ def test_scene_vertical_sets_the_roll_and_bounds_the_pitch():
     assert told_pitch.to_dict()["from_lines"] == ["roll"]
 
 
-def test_camera_label_names_each_angle_source():
-    from motionet_cli.summary import _camera_label
+def test_camera_line_names_each_angle_source():
+    from model.gravity import GravityEstimate
+    from motionet_cli.summary import _camera_line
 
-    assert _camera_label((), (), False) == "camera (estimated)"
-    assert _camera_label((), ("roll",), False) == "camera (roll from the scene's edges, pitch estimated)"
-    assert _camera_label((), ("pitch", "roll"), False) == "camera (roll from the scene's edges, pitch bounded by them)"
-    assert _camera_label(("roll",), ("pitch",), False) == "camera (roll given, pitch bounded by the scene's edges)"
-    assert _camera_label((), ("pitch", "roll"), True) == "camera (from the scene's edges)"
-    assert _camera_label(("pitch",), ("roll",), False) == "camera (pitch given, roll from the scene's edges)"
+    level = GravityEstimate.from_up(np.array([0.0, 1.0, 0.0]))
+    nan = float("nan")
+    assert _camera_line(level, (), (), False, nan) == ("pitch +0.0° (+ looks down; estimated), roll +0.0° (estimated); "
+                                                        "pass --camera-pitch / --camera-roll if known")
+    assert _camera_line(level, (), ("roll",), False, nan) == (
+        "pitch +0.0° (+ looks down; estimated), roll +0.0° (from the scene's edges); pass --camera-pitch if known")
+    assert _camera_line(level, (), ("pitch", "roll"), False, 2.0) == (
+        "pitch +0.0° (+ looks down; bounded by the scene's edges), roll +0.0° (from the scene's edges); "
+        "floor plane 2.0° from it; pass --camera-pitch if known")
+    assert _camera_line(level, ("roll",), ("pitch",), False, nan) == (
+        "pitch +0.0° (+ looks down; bounded by the scene's edges), roll +0.0° (given); pass --camera-pitch if known")
+    assert _camera_line(level, (), ("pitch", "roll"), True, nan) == (
+        "pitch +0.0° (+ looks down; from the scene's edges), roll +0.0° (from the scene's edges)")
+    assert _camera_line(level, ("pitch",), ("roll",), False, nan) == (
+        "pitch +0.0° (+ looks down; given), roll +0.0° (from the scene's edges)")
 
 
 # ------------------------------------------------------------------------- the image path
