@@ -70,6 +70,7 @@ from model import camera as C  # noqa: E402
 from model.contact_net import load_contacts  # noqa: E402
 from model.gravity import load_gravity  # noqa: E402
 from model.inference import load_predictor  # noqa: E402
+from model.keypoint_definition import TorsoOffsets  # noqa: E402
 from model.library import MotionLibrary, build_library  # noqa: E402
 from model.postprocess import contacts as PC  # noqa: E402
 from model.world_eval import evaluate_world  # noqa: E402
@@ -117,6 +118,9 @@ def main() -> None:
                          "widened cameras' 0.8..1.25 (1.587: a phone's main camera read with the default diagonal)")
     ap.add_argument("--off-centre", default=None, metavar="U,V",
                     help="where the subject may sit, in focal lengths, instead of 0.35,0.18 (0.18,0.35: a portrait frame)")
+    ap.add_argument("--torso-offsets", default=None, metavar="S,H",
+                    help="the 2D shoulders and hips moved S and H torso lengths toward the head, as a detector "
+                         "that marks them away from the mocap's joint centres would (model.keypoint_definition)")
     ap.add_argument("--seed", type=int, default=2020,
                     help="the cameras' seed (`world_eval.evaluate_world`); another seed draws views not seen before")
     ap.add_argument("--json", default=None)
@@ -135,7 +139,7 @@ def main() -> None:
     lib = MotionLibrary(clips=tuple(clips))
     results = {"cpu": cpu_name(), "clips": len(lib.clips), "frames": lib.num_frames, "clean": not a.noisy, "seed": a.seed, "fit": a.fit,
                "gravity_weights": a.gravity, "contact_weights": a.contacts, "high_view_weights": a.high_view,
-               "focal_scale": list(cameras.focal_scale), "off_centre": list(cameras.off_centre), "variants": {}}
+               "torso_offsets": a.torso_offsets, "focal_scale": list(cameras.focal_scale), "off_centre": list(cameras.off_centre), "variants": {}}
     thresholds = [float(t) for t in a.contact_thresholds.split(",")] if a.contact_thresholds else [None]
     runs = [(v, t) for v in a.variants.split(",") for t in thresholds]
     for variant, threshold in runs:
@@ -176,7 +180,8 @@ def main() -> None:
                            keep_planted=not variant.endswith("-planted"), view_contacts="+view" in variant,
                            ik_options=ik_options(variant),
                            per_clip=clips, given_tilt=variant == "given",
-                           scene=variant.removesuffix("-planted") if variant.startswith("edges") else "")
+                           scene=variant.removesuffix("-planted") if variant.startswith("edges") else "",
+                           torso_offsets=TorsoOffsets.parse(a.torso_offsets) if a.torso_offsets else None)
         PC.still_in_view, PC.still_and_down = view_rule, rule  # this variant's limits end with it
         results["variants"][name] = {**m.to_dict(), "seconds": round(time.perf_counter() - t0, 1)}
         print(name, json.dumps(results["variants"][name]), flush=True)

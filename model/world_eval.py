@@ -40,14 +40,16 @@ Metrics (frame-weighted over clips unless said otherwise):
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Callable
 
 import numpy as np
+import torch
 
 from . import camera as C
 from . import kinematics as K
 from . import skeleton as S
+from .keypoint_definition import TorsoOffsets, move_torso_points
 from .keypoints import Keypoints2D
 from .library import MODEL_FPS, MotionLibrary
 from .sampler import Batch, Sampler, SamplerConfig
@@ -167,6 +169,21 @@ def _true_world(batch: Batch) -> tuple[np.ndarray, float]:
     return world, float(-shift)  # the camera centre, at the camera frame's origin, moved by the shift
 
 
+def with_torso_offsets(batch: Batch, offsets: TorsoOffsets) -> Batch:
+    """`batch` with its 2D torso keypoints where a detector with `offsets` would put them
+    (`keypoint_definition.move_torso_points`, applied to the true camera-frame joints and
+    projected by the same camera). Only the 2D changes: the targets stay the mocap's joints,
+    and any detector noise already in `batch.uv` is kept on top of the move."""
+    scale = batch.focal_scale if batch.focal_scale is not None else torch.ones(batch.uv.shape[0])
+    cam = (batch.positions + batch.true_root()[:, :, None]).numpy().astype(np.float64)
+    moved = move_torso_points(cam, offsets)
+    fs = scale.numpy().astype(np.float64)[:, None, None, None]
+    shift = (moved[..., :2] / -moved[..., 2:3] - cam[..., :2] / -cam[..., 2:3]) * fs
+    seen = (batch.confidence > 0).numpy()[..., None]
+    uv = batch.uv.numpy().astype(np.float64) + np.where(seen, shift, 0.0)
+    return replace(batch, uv=torch.tensor(uv, dtype=batch.uv.dtype))
+
+
 def _keypoints(batch: Batch, lens_k1: float = 0.0) -> tuple[Keypoints2D, float]:
     """The batch's 2D as a detector would hand it over: pixels of IMAGE_SIZE at MODEL_FPS,
     seen through a lens with radial distortion `lens_k1` (`lens_distortion.distort`; 0: none)."""
@@ -200,7 +217,7 @@ def _scene_edges(batch: Batch, camera_height_m: float, true_focal_px: float, see
 def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gravity: bool = False,
                        motion_contacts: bool = True, keep_planted: bool = True, view_contacts: bool = False,
                        ik_options: dict | None = None, given_tilt: bool = False, scene: str = "",
-                       scene_seed: int = 0) -> dict:
+                       scene_seed: int = 0, torso_offsets: TorsoOffsets | None = None) -> dict:
     """One clip's raw world-frame errors (see the module docstring). oracle_gravity: align with
     the true world up instead of the estimate (an upper bound that isolates the pose's share).
     given_tilt: hand the predictor the true camera pitch and roll (`--camera-pitch`,
@@ -231,6 +248,8 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
     true_bones = batch.bones[0].numpy().astype(np.float64) * mm
     scene, _, lens = scene.partition("~")
     lens_k1 = float(lens) if lens else 0.0
+    if torso_offsets is not None and not torso_offsets.is_zero:
+        batch = with_torso_offsets(batch, torso_offsets)
     kp, focal = _keypoints(batch, lens_k1)
     from .camera_tilt import CameraTilt
 
@@ -381,19 +400,20 @@ def evaluate_world(library: MotionLibrary, predictor, clean: bool = True, seed: 
                    view_contacts: bool = False, ik_options: dict | None = None,
                    progress: Callable[[int, int], None] | None = None,
                    per_clip: list[dict] | None = None, given_tilt: bool = False,
-                   scene: str = "") -> WorldMetrics:
+                   scene: str = "", torso_offsets: TorsoOffsets | None = None) -> WorldMetrics:
     """World-frame metrics of `predictor` over every clip of `library`, each seen by one seeded
     camera of `cameras` (the same cameras for every predictor and run). per_clip: a list that
     receives each clip's `clip_summary`, to see which clips carry the error. ik_options: keyword
     arguments for `postprocess.foot_ik.foot_ik`. given_tilt, scene: see `clip_world_metrics`
-    (each clip's scene seeded by its index)."""
+    (each clip's scene seeded by its index). torso_offsets: the 2D torso keypoints moved as a
+    detector with that habit would place them (`with_torso_offsets`); the cameras stay the same."""
     cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0, camera=cameras)
     sampler = Sampler(library, cfg, seed=seed)
     parts = []
     for i, clip in enumerate(library.clips):
         parts.append(clip_world_metrics(sampler.sample_clip(clip, clean=clean), predictor, foot_ik, oracle_gravity,
                                         motion_contacts, keep_planted, view_contacts, ik_options, given_tilt,
-                                        scene=scene, scene_seed=seed + i))
+                                        scene=scene, scene_seed=seed + i, torso_offsets=torso_offsets))
         if per_clip is not None:
             per_clip.append(clip_summary(clip.name, parts[-1]))
         if progress:
