@@ -192,6 +192,9 @@ class MotionReport:
     # Where the 2D fit's depth reading was replaced by its upright mirror (`model.depth_mirror`):
     # ((start, end), ...) seconds into the clip; () where it was not.
     depth_mirror_s: tuple[tuple[float, float], ...] = ()
+    # People filmed together: the height (metres) of the floor this person's contacts stand on
+    # above the shared floor (`world.own_floor_heights`); 0 on the shared floor.
+    own_floor_m: float = 0.0
 
     @property
     def focal(self) -> tuple[float, str]:
@@ -210,7 +213,9 @@ class MotionReport:
         """What the NPZ's JSON keeps beside the world frame (`outputs.PersonOutputs.world_notes`):
         "network", which MotioNet lifted the clip, where the predictor says; "focal_px" and "focal_from" ("given", "recorded",
         "scene" or "default"); "lens_k1" where a scene was read (0.0: no lens found);
-        "depth_mirror_s", the runs read as their upright depth mirror, where there are any; and
+        "depth_mirror_s", the runs read as their upright depth mirror, where there are any;
+        "own_floor_m", how far above the shared floor this person stands, where they do not stand
+        on it (`--person all`: someone on a box); and
         "camera", what the video file names (make, model, lens, recorded focal_35mm), where it
         names anything."""
         notes: dict = {}
@@ -222,6 +227,8 @@ class MotionReport:
             notes["lens_k1"] = round(self.lens_k1, 4)
         if self.depth_mirror_s:
             notes["depth_mirror_s"] = [[round(start, 3), round(end, 3)] for start, end in self.depth_mirror_s]
+        if self.own_floor_m:
+            notes["own_floor_m"] = round(float(self.own_floor_m), 3)
         camera = self.recorded_camera
         named = {} if camera is None else {k: v for k, v in (("make", camera.make), ("model", camera.model),
                                                                 ("lens", camera.lens_model),
@@ -389,14 +396,16 @@ def estimate_motions(
         gravity = with_known_tilt(world.pool_gravity([one.gravity for one in lifted], [m.num_frames for m in motions]),
                                   options.camera_tilt)
         placed, alignment = world.to_world_shared(motions, gravity=gravity)
+    # Someone on a box keeps their feet on it: each person's contacts are held at their own floor.
+    floors = [0.0] * len(placed) if options.camera_space else world.own_floor_heights(placed)
     place_s = (time.perf_counter() - t1) / len(motions)
     out = []
-    for motion, one in zip(placed, lifted, strict=True):
+    for motion, one, floor_y in zip(placed, lifted, floors, strict=True):
         t2 = time.perf_counter()
         from model.postprocess.feet import plant_feet
 
         feet = plant_feet(motion, on_floor=not options.camera_space, pin=options.foot_ik,
-                          view_axis=alignment.view_axis(), camera_centre=alignment.translation)
+                          view_axis=alignment.view_axis(), camera_centre=alignment.translation, floor_y=floor_y)
         motion, contact_report, ik_report = feet.motion, feet.contact_report, feet.ik_report
         try:
             motion.check_finite()
@@ -424,6 +433,7 @@ def estimate_motions(
             recorded_camera=recorded,
             scene_lens=one.scene_lens,
             depth_mirror_s=one.depth_mirror_s,
+            own_floor_m=floor_y,
         )
         net_s = one.seconds
         out.append((motion, report, net_s, place_s + time.perf_counter() - t2))

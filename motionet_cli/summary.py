@@ -195,6 +195,10 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
         rows.append(("feet on the floor", "no depth change needed" if planted.frames_slid == 0 else
                      f"body moved along the camera ray in {planted.frames_slid} frames "
                      f"(max {1000.0 * planted.max_slide_m:.0f} mm) to stand the planted feet on the floor"))
+    own_floor = getattr(r, "own_floor_m", 0.0)
+    if own_floor:  # --person all: this person's contacts stand on something above the shared floor
+        rows.append(("own floor", f"{own_floor:+.2f} m from the shared floor (where this person's feet are in "
+                                  "contact: a box, a stage, a roof); their feet are held there"))
     if r.reprojection is not None:
         before, after = (100.0 * x for x in r.reprojection)
         rows.append(("2D fit", f"reprojection {before:.1f}% → {after:.1f}% of body size"))

@@ -303,6 +303,40 @@ def test_people_share_the_pooled_gravity_and_each_gets_contacts_and_foot_ik():
         np.testing.assert_allclose(report.world_alignment.ground_normal, [0.0, np.cos(np.pi / 6), 0.5], atol=1e-9)
 
 
+class OnABoxPredictor(FakePredictor):
+    """A FakePredictor whose first person stands `box_m` higher than the others (camera +Y up)."""
+
+    def __init__(self, box_m: float):
+        super().__init__()
+        self.box_m = box_m
+
+    def predict(self, kp, **kw):
+        m = super().predict(kp, **kw)
+        if len(self.calls) == 1:
+            m = m.with_(root_positions=m.root_positions + [0.0, self.box_m, 0.0])
+        return m
+
+
+def test_someone_on_a_box_keeps_their_feet_on_it():
+    """--person all with the first person 0.8 m up (the Sports2D man on his shed): the shared floor
+    is the second person's, the first stands on their own floor 0.8 m above it, their contact
+    ankles stay there through foot IK (as without the box), and the report, summary and NPZ
+    notes say so. Before, foot IK pulled the Sports2D man 2.2 m toward the shared floor."""
+    kps = [fake_keypoints(30), fake_keypoints(30)]
+    (box, box_report, _, _), (floor, floor_report, _, _) = P.estimate_motions(kps, OnABoxPredictor(0.8),
+                                                                             P.PipelineOptions(), Reporter())
+    assert box_report.own_floor_m == pytest.approx(0.8, abs=0.02) and floor_report.own_floor_m == 0.0
+    ((alone, _, _, _),) = P.estimate_motions(kps[1:], FakePredictor(), P.PipelineOptions(), Reporter())
+    feet = list(S.FEET)
+    lift = box.positions()[:, feet, 1] - alone.positions()[:, feet, 1]
+    np.testing.assert_allclose(lift, box_report.own_floor_m, atol=0.01)
+    assert box_report.world_notes()["own_floor_m"] == pytest.approx(box_report.own_floor_m, abs=1e-3)
+    assert "own_floor_m" not in floor_report.world_notes()
+    rows = dict(summary_rows(_result(report=box_report)))
+    assert rows["own floor"].startswith(f"{box_report.own_floor_m:+.2f} m from the shared floor")
+    assert "own floor" not in dict(summary_rows(_result(report=floor_report)))
+
+
 def test_nan_motion_is_a_pipeline_error():
     class NanPredictor(FakePredictor):
         def predict(self, kp, **kw):

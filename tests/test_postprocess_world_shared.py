@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from model import skeleton as S
 from model.motion import Motion
 from model.postprocess import world
 from test_postprocess_world import to_camera, world_walk
@@ -109,3 +110,41 @@ def test_start_at_origin_moves_everyone_together():
     np.testing.assert_allclose(a.root_positions[:, 1], first.root_positions[:, 1])
     np.testing.assert_allclose(b.root_positions - a.root_positions, [[1.0, 0.2, 0.5]] * T)
     assert start_at_origin([]) == []
+
+
+def test_each_person_stands_on_their_own_floor():
+    """`own_floor_heights`: the man on a 0.5 m box stands 0.5 m above the shared floor, the walker
+    beside him on it; 5 cm of depth error is the same floor (under a tenth of the stature), and a
+    person with no contact stays on the shared floor."""
+    walk = world_walk()
+    on_box = to_camera(walk.with_(root_positions=walk.root_positions + [0.0, 0.5, 0.0]))
+    on_floor = to_camera(walk.with_(root_positions=walk.root_positions + BESIDE))
+    a_bit_up = to_camera(walk.with_(root_positions=walk.root_positions + BESIDE + [0.5, 0.05, 0.0]))
+    never_down = to_camera(walk.with_(contacts=np.zeros_like(walk.contacts)))
+    placed, _ = world.to_world_shared([on_box, on_floor, a_bit_up, never_down])
+    heights = world.own_floor_heights(placed)
+    assert heights[0] == pytest.approx(0.5, abs=1e-6)
+    assert heights[1:] == [0.0, 0.0, 0.0]
+
+
+def test_foot_ik_holds_the_feet_on_their_own_floor():
+    """plant_feet(floor_y=...): the man on the 0.5 m box is held exactly as the walker beside him
+    on the floor is, 0.5 m higher (their world motions differ by a translation only); held to the
+    shared floor instead, foot IK drags him most of the 0.5 m down."""
+    from model.postprocess.feet import plant_feet
+
+    walk = world_walk()
+    on_box = to_camera(walk.with_(root_positions=walk.root_positions + [0.0, 0.5, 0.0]))
+    on_floor = to_camera(walk.with_(root_positions=walk.root_positions + BESIDE))
+    (box, ground), _ = world.to_world_shared([on_box, on_floor])
+    offset = box.root_positions[0] - ground.root_positions[0]
+    assert offset[1] == pytest.approx(0.5, abs=1e-6)
+    floor_y = world.own_floor_heights([box, ground])
+    held_box = plant_feet(box, floor_y=floor_y[0]).motion
+    held_ground = plant_feet(ground, floor_y=floor_y[1]).motion
+    np.testing.assert_allclose(held_box.positions(), held_ground.positions() + offset, atol=1e-6)
+    contact = np.asarray(box.contacts) > 0.5
+    feet_y = held_box.positions()[:, list(S.FEET), 1][contact]
+    assert np.median(feet_y) == pytest.approx(0.5 + world.standing_ankle_height(box.bones), abs=0.005)
+    dragged = plant_feet(box, floor_y=0.0).motion
+    assert np.median(dragged.positions()[:, list(S.FEET), 1][contact]) < 0.2

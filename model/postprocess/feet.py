@@ -37,7 +37,7 @@ class PlantedFeet:
 def plant_feet(motion: Motion, on_floor: bool = True, motion_contacts: bool = True,
                pin: bool = True, view_axis: np.ndarray | None = None,
                camera_centre: np.ndarray | None = None, view_contacts: bool = False,
-               ik_options: Mapping[str, Any] | None = None) -> PlantedFeet:
+               ik_options: Mapping[str, Any] | None = None, floor_y: float = 0.0) -> PlantedFeet:
     """Contacts and foot IK for a motion placed by `world.to_world` (`on_floor`: its floor is
     Y = 0, so an ankle in contact stands `standing_ankle_height` above it) or left in camera
     space (no floor: no contacts are read from the motion, and each pin keeps its own mean
@@ -52,8 +52,10 @@ def plant_feet(motion: Motion, on_floor: bool = True, motion_contacts: bool = Tr
     also count a foot still in the image and level with the other foot as planted
     (`contacts.still_in_view`); off by default, because on training subjects it added more
     false contacts than it found (bench/RESULTS.md section 17c). ik_options: keyword arguments
-    for `foot_ik` over `FLOOR_IK_OPTIONS` (on the floor), for comparing its settings."""
-    ground_y = standing_ankle_height(motion.bones) if on_floor else None
+    for `foot_ik` over `FLOOR_IK_OPTIONS` (on the floor), for comparing its settings. floor_y:
+    the height (metres) of the floor this person stands on, for someone on a box among people
+    filmed together (`world.own_floor_heights`); 0 for the shared floor."""
+    ground_y = float(floor_y) + standing_ankle_height(motion.bones) if on_floor else None
     contact_report = None
     if on_floor and motion_contacts:
         motion, contact_report = add_motion_contacts(motion, ground_y, view_axis)

@@ -245,7 +245,7 @@ def to_world_shared(
     were 0.5 m apart, tests/test_postprocess_world_shared.py). The floor's level is the lowest
     at which anyone's feet are in contact (the median of their contact ankles along world up),
     so someone on a box stands above Y = 0 and the others on it, as far as the network's
-    depths agree; Y = 0 lies below that level by the first person's ankle height; the first
+    depths agree (`own_floor_heights` then says where each stands); Y = 0 lies below that level by the first person's ankle height; the first
     person starts at X = Z = 0 facing +Z, and the others keep where they were relative to them.
     """
     if not motions:
@@ -301,6 +301,31 @@ def to_world_shared(
         gravity=gravity, floor_gravity_angle_deg=agreement, level_from=level_from,
     )
     return out, align
+
+
+# A person whose own contacts lie within this share of their stature of the shared floor stands
+# on it: a step or the network's depth error, not a box. A tenth of the stature (17 cm at 1.75 m)
+# is one stair's rise; it is a physical bound, not fitted.
+SAME_FLOOR_STATURE_SHARE = 0.1
+
+
+def own_floor_heights(motions: Sequence[Motion], contact_threshold: float = 0.5,
+                      same_floor_share: float = SAME_FLOOR_STATURE_SHARE) -> list[float]:
+    """Where each of `to_world_shared`'s placed `motions` stands: the world Y (metres) of the
+    floor under their own contacts, so that what runs after it (motion contacts, the slide onto
+    the floor, foot IK) holds their feet there and does not drag someone on a box down to the
+    shared floor. That floor is their contact ankles' median height less their standing ankle
+    height; 0.0 (the shared floor) when it lies within `same_floor_share` of their stature of
+    it, and when they have no contacts."""
+    heights = []
+    for m in motions:
+        contact = np.asarray(m.contacts) > contact_threshold
+        if not contact.any():
+            heights.append(0.0)
+            continue
+        level = float(np.median(m.positions()[:, _FEET, 1][contact])) - standing_ankle_height(m.bones)
+        heights.append(level if abs(level) > same_floor_share * S.stature(np.asarray(m.bones)) else 0.0)
+    return heights
 
 
 def start_at_origin(motions: Sequence[Motion]) -> list[Motion]:
