@@ -39,6 +39,8 @@ Variants (all with the shipped MotioNet weights and the 2D fit):
   `foot_ik.ROOT_SMOOTH_S`; "+root4" / "+rooty4": the shift ramping over the legs' 4-frame blend
   instead of `foot_ik.ROOT_BLEND_S`; "+raised": pins keep their own height up to 0.10 m above
   the floor (`foot_ik(keep_raised_m=0.1)`);
+- any variant with "+floorlevels" in its name: the feet held at another level where they stand
+  there steadily (`postprocess.floor_levels`, `--floor-levels`) instead of one floor per clip;
 - any variant with "net-contacts" in its name: the contact network (`model.contact_net`,
   `--contacts`) in place of E_Q's contact head, e.g. gravity+net-contacts+contacts.
 
@@ -181,7 +183,8 @@ def main() -> None:
                            ik_options=ik_options(variant),
                            per_clip=clips, given_tilt=variant == "given",
                            scene=variant.removesuffix("-planted") if variant.startswith("edges") else "",
-                           torso_offsets=TorsoOffsets.parse(a.torso_offsets) if a.torso_offsets else None)
+                           torso_offsets=TorsoOffsets.parse(a.torso_offsets) if a.torso_offsets else None,
+                           floor_levels="+floorlevels" in variant)
         PC.still_in_view, PC.still_and_down = view_rule, rule  # this variant's limits end with it
         results["variants"][name] = {**m.to_dict(), "seconds": round(time.perf_counter() - t0, 1)}
         print(name, json.dumps(results["variants"][name]), flush=True)

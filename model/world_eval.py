@@ -217,7 +217,8 @@ def _scene_edges(batch: Batch, camera_height_m: float, true_focal_px: float, see
 def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gravity: bool = False,
                        motion_contacts: bool = True, keep_planted: bool = True, view_contacts: bool = False,
                        ik_options: dict | None = None, given_tilt: bool = False, scene: str = "",
-                       scene_seed: int = 0, torso_offsets: TorsoOffsets | None = None) -> dict:
+                       scene_seed: int = 0, torso_offsets: TorsoOffsets | None = None,
+                       floor_levels: bool = False) -> dict:
     """One clip's raw world-frame errors (see the module docstring). oracle_gravity: align with
     the true world up instead of the estimate (an upper bound that isolates the pose's share).
     given_tilt: hand the predictor the true camera pitch and roll (`--camera-pitch`,
@@ -282,9 +283,11 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
 
         gravity = GravityEstimate.from_up(batch.up[0].numpy().astype(np.float64))
     motion, align = W.to_world(motion, gravity=gravity)
-    motion = plant_feet(motion, motion_contacts=motion_contacts, pin=foot_ik, view_axis=align.view_axis(),
-                        camera_centre=align.translation if keep_planted else None,
-                        view_contacts=view_contacts, ik_options=ik_options).motion
+    feet = plant_feet(motion, motion_contacts=motion_contacts, pin=foot_ik, view_axis=align.view_axis(),
+                      camera_centre=align.translation if keep_planted else None,
+                      view_contacts=view_contacts, ik_options=ik_options, hold_levels=floor_levels)
+    motion = feet.motion
+    other_levels = len(feet.floor_levels.levels) if feet.floor_levels is not None else 0
     pred = motion.positions()
     true_up = batch.up[0].numpy().astype(np.float64)
 
@@ -325,6 +328,7 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
         "network": getattr(predictor, "last_network", ""),
         "from_lines": tuple(getattr(gravity, "from_lines", ())) if gravity is not None else (),
         "scene_focal_error": focal_error,
+        "other_floor_levels": other_levels,
     }
 
 
@@ -379,7 +383,8 @@ def clip_summary(name: str, part: dict) -> dict:
     camera pitch (deg, + looks down), floor error (mm; NaN when the mocap foot is never down),
     contact F1 per foot (NaN when neither side has a contact), and which network lifted it
     (`model.view_experts`; "" for a predictor that does not say), and the camera angles the
-    scene's edges set or bounded (`from_lines`)."""
+    scene's edges set or bounded (`from_lines`), and how many stretches stood at another floor
+    level (`postprocess.floor_levels`)."""
     mean = lambda x: float(np.mean(x)) if np.size(x) else float("nan")  # noqa: E731
     return {"clip": name, "frames": int(len(part["lean"])), "lean_deg": mean(part["lean"]),
             "lean_from_vertical_deg": mean(part["lean_from_vertical"]),
@@ -391,7 +396,8 @@ def clip_summary(name: str, part: dict) -> dict:
             "contact_f1_right": f1(part["said"][:, 0], part["truth"][:, 0]),
             "contact_f1_left": f1(part["said"][:, 1], part["truth"][:, 1]),
             "network": part.get("network", ""), "from_lines": list(part.get("from_lines", ())),
-            "scene_focal_error": float(part.get("scene_focal_error", float("nan")))}
+            "scene_focal_error": float(part.get("scene_focal_error", float("nan"))),
+            "other_floor_levels": int(part.get("other_floor_levels", 0))}
 
 
 def evaluate_world(library: MotionLibrary, predictor, clean: bool = True, seed: int = 2020,
@@ -400,20 +406,24 @@ def evaluate_world(library: MotionLibrary, predictor, clean: bool = True, seed: 
                    view_contacts: bool = False, ik_options: dict | None = None,
                    progress: Callable[[int, int], None] | None = None,
                    per_clip: list[dict] | None = None, given_tilt: bool = False,
-                   scene: str = "", torso_offsets: TorsoOffsets | None = None) -> WorldMetrics:
+                   scene: str = "", torso_offsets: TorsoOffsets | None = None,
+                   floor_levels: bool = False) -> WorldMetrics:
     """World-frame metrics of `predictor` over every clip of `library`, each seen by one seeded
     camera of `cameras` (the same cameras for every predictor and run). per_clip: a list that
     receives each clip's `clip_summary`, to see which clips carry the error. ik_options: keyword
     arguments for `postprocess.foot_ik.foot_ik`. given_tilt, scene: see `clip_world_metrics`
     (each clip's scene seeded by its index). torso_offsets: the 2D torso keypoints moved as a
-    detector with that habit would place them (`with_torso_offsets`); the cameras stay the same."""
+    detector with that habit would place them (`with_torso_offsets`); the cameras stay the same.
+    floor_levels: hold the feet at another level where they stand there steadily
+    (`postprocess.floor_levels`, `motionet video --floor-levels`)."""
     cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0, camera=cameras)
     sampler = Sampler(library, cfg, seed=seed)
     parts = []
     for i, clip in enumerate(library.clips):
         parts.append(clip_world_metrics(sampler.sample_clip(clip, clean=clean), predictor, foot_ik, oracle_gravity,
                                         motion_contacts, keep_planted, view_contacts, ik_options, given_tilt,
-                                        scene=scene, scene_seed=seed + i, torso_offsets=torso_offsets))
+                                        scene=scene, scene_seed=seed + i, torso_offsets=torso_offsets,
+                                        floor_levels=floor_levels))
         if per_clip is not None:
             per_clip.append(clip_summary(clip.name, parts[-1]))
         if progress:

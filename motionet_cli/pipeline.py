@@ -97,6 +97,9 @@ class PipelineOptions:
     focal_from_scene: without `focal_px`, take the focal length from the scene's horizontal
         edges where they give one (`model.scene_focal`; on by default since bench/RESULTS.md 30,
         `--no-focal-from-scene` turns it off); it is looked for and reported either way.
+    floor_levels: where the feet stand steadily at another level (stepped or jumped down off
+        something, or up onto it; `postprocess.floor_levels`), hold their contacts there
+        (`--floor-levels`); the levels are looked for and reported either way.
     """
 
     height_m: float | None = None
@@ -109,6 +112,7 @@ class PipelineOptions:
     camera_tilt: CameraTilt = CameraTilt()
     scene_lines: bool = True
     focal_from_scene: bool = True
+    floor_levels: bool = False
 
 
 @dataclass(frozen=True)
@@ -195,6 +199,10 @@ class MotionReport:
     # People filmed together: the height (metres) of the floor this person's contacts stand on
     # above the shared floor (`world.own_floor_heights`); 0 on the shared floor.
     own_floor_m: float = 0.0
+    # Stretches where the feet stood at another level (`postprocess.floor_levels`):
+    # ((start_s, end_s, height_m), ...), the height from this person's floor; () for none.
+    floor_levels_s: tuple[tuple[float, float, float], ...] = ()
+    floor_levels_held: bool = False  # whether their contacts were held there (`--floor-levels`)
 
     @property
     def focal(self) -> tuple[float, str]:
@@ -215,7 +223,8 @@ class MotionReport:
         "scene" or "default"); "lens_k1" where a scene was read (0.0: no lens found);
         "depth_mirror_s", the runs read as their upright depth mirror, where there are any;
         "own_floor_m", how far above the shared floor this person stands, where they do not stand
-        on it (`--person all`: someone on a box); and
+        on it (`--person all`: someone on a box); "floor_levels", [start_s, end_s, height_m] for
+        each stretch where the feet stood at another level, where there are any; and
         "camera", what the video file names (make, model, lens, recorded focal_35mm), where it
         names anything."""
         notes: dict = {}
@@ -229,6 +238,8 @@ class MotionReport:
             notes["depth_mirror_s"] = [[round(start, 3), round(end, 3)] for start, end in self.depth_mirror_s]
         if self.own_floor_m:
             notes["own_floor_m"] = round(float(self.own_floor_m), 3)
+        if self.floor_levels_s:
+            notes["floor_levels"] = [[round(a, 3), round(b, 3), round(h, 3)] for a, b, h in self.floor_levels_s]
         camera = self.recorded_camera
         named = {} if camera is None else {k: v for k, v in (("make", camera.make), ("model", camera.model),
                                                                 ("lens", camera.lens_model),
@@ -405,7 +416,8 @@ def estimate_motions(
         from model.postprocess.feet import plant_feet
 
         feet = plant_feet(motion, on_floor=not options.camera_space, pin=options.foot_ik,
-                          view_axis=alignment.view_axis(), camera_centre=alignment.translation, floor_y=floor_y)
+                          view_axis=alignment.view_axis(), camera_centre=alignment.translation, floor_y=floor_y,
+                          hold_levels=options.floor_levels)
         motion, contact_report, ik_report = feet.motion, feet.contact_report, feet.ik_report
         try:
             motion.check_finite()
@@ -434,6 +446,8 @@ def estimate_motions(
             scene_lens=one.scene_lens,
             depth_mirror_s=one.depth_mirror_s,
             own_floor_m=floor_y,
+            floor_levels_s=_levels_s(feet.floor_levels, motion.fps),
+            floor_levels_held=options.floor_levels,
         )
         net_s = one.seconds
         out.append((motion, report, net_s, place_s + time.perf_counter() - t2))
@@ -460,6 +474,13 @@ class _Lifted:
     gravity: GravityEstimate | None
     depth_mirror_s: tuple[tuple[float, float], ...]
     seconds: float
+
+
+def _levels_s(levels, fps: float) -> tuple[tuple[float, float, float], ...]:
+    """`postprocess.floor_levels.FloorLevels.levels` in seconds: ((start_s, end_s, height_m), ...)."""
+    if levels is None:
+        return ()
+    return tuple((start / fps, end / fps, float(height)) for start, end, height in levels.levels)
 
 
 def _depth_mirror_s(predictor: Predictor) -> tuple[tuple[float, float], ...]:

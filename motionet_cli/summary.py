@@ -199,6 +199,13 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
     if own_floor:  # --person all: this person's contacts stand on something above the shared floor
         rows.append(("own floor", f"{own_floor:+.2f} m from the shared floor (where this person's feet are in "
                                   "contact: a box, a stage, a roof); their feet are held there"))
+    levels = tuple(getattr(r, "floor_levels_s", ()))
+    if levels:  # model.postprocess.floor_levels: the feet stood at another level for a while
+        spans = "; ".join(f"{height:+.2f} m from {start:.1f} to {end:.1f} s" for start, end, height in levels)
+        held = ("contacts there are held on it" if getattr(r, "floor_levels_held", False)
+                else "--floor-levels holds contacts there on it")
+        rows.append(("floor levels", f"{spans}: the feet stood at another level there (stepped or jumped down "
+                                     f"or up); {held}"))
     if r.reprojection is not None:
         before, after = (100.0 * x for x in r.reprojection)
         rows.append(("2D fit", f"reprojection {before:.1f}% → {after:.1f}% of body size"))

@@ -337,6 +337,71 @@ def test_someone_on_a_box_keeps_their_feet_on_it():
     assert "own floor" not in dict(summary_rows(_result(report=floor_report)))
 
 
+def test_summary_and_notes_name_the_other_floor_levels():
+    """The stretches at another level (`postprocess.floor_levels`) get a summary line and a JSON
+    note in seconds; a clip on one floor gets neither."""
+    from dataclasses import replace
+
+    report = replace(_result().report, floor_levels_s=((6.0, 7.667, -2.03),))
+    rows = dict(summary_rows(_result(report=report)))
+    assert rows["floor levels"] == ("-2.03 m from 6.0 to 7.7 s: the feet stood at another level there (stepped or "
+                                    "jumped down or up); --floor-levels holds contacts there on it")
+    held = dict(summary_rows(_result(report=replace(report, floor_levels_held=True))))
+    assert held["floor levels"].endswith("(stepped or jumped down or up); contacts there are held on it")
+    assert report.world_notes()["floor_levels"] == [[6.0, 7.667, -2.03]]
+    assert "floor levels" not in dict(summary_rows(_result()))
+    assert "floor_levels" not in _result().report.world_notes()
+
+
+class SteppingDownPredictor(FakePredictor):
+    """A FakePredictor whose person drops `drop_m` (camera -Y) from frame `at` on, seen by a
+    level camera (its gravity estimate is camera +Y, so the floor is not fitted through both
+    levels)."""
+
+    def __init__(self, drop_m: float, at: int):
+        super().__init__()
+        self.drop_m, self.at = drop_m, at
+
+    def predict(self, kp, **kw):
+        from model.gravity import GravityEstimate
+
+        self.last_gravity = GravityEstimate.from_up(np.array([0.0, 1.0, 0.0]))
+        m = super().predict(kp, **kw)
+        root = np.array(m.root_positions)
+        root[self.at:, 1] -= self.drop_m
+        return m.with_(root_positions=root)
+
+
+def test_a_step_down_is_reported_and_held_with_floor_levels():
+    """A person who steps 0.8 m down two thirds of the way in (so the one floor is the upper
+    level's, where most contacts are): the level is found and reported either way; with
+    --floor-levels (PipelineOptions.floor_levels) the contacts after the step stay 0.8 m down,
+    without it foot IK lifts them toward the one floor."""
+    kp = fake_keypoints(90)
+    feet = list(S.FEET)
+    ankle_h = 0.039 * 1.75
+    out = {}
+    for hold in (False, True):
+        motion, report, _, _ = P.estimate_motion(kp, SteppingDownPredictor(0.8, 60),
+                                                 P.PipelineOptions(floor_levels=hold), Reporter())
+        assert len(report.floor_levels_s) == 1 and report.floor_levels_held is hold
+        start_s, end_s, height = report.floor_levels_s[0]
+        assert height == pytest.approx(-0.8, abs=0.02) and 1.7 <= start_s <= 2.0 and end_s == pytest.approx(3.0)
+        contact = np.asarray(motion.contacts[66:]) > 0.5
+        out[hold] = np.median(motion.positions()[66:, feet, 1][contact])
+    assert out[True] == pytest.approx(ankle_h - 0.8, abs=0.02)
+    assert out[False] > ankle_h - 0.4
+
+
+def test_floor_levels_option_is_refused_in_camera_space():
+    from motionet_cli.commands import Units, pipeline_options
+    from motionet_cli.errors import CliError
+
+    assert pipeline_options(None, None, Units.cm, True, False, floor_levels=True).floor_levels is True
+    with pytest.raises(CliError, match="--floor-levels .* --camera-space"):
+        pipeline_options(None, None, Units.cm, True, True, floor_levels=True)
+
+
 def test_nan_motion_is_a_pipeline_error():
     class NanPredictor(FakePredictor):
         def predict(self, kp, **kw):

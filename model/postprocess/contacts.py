@@ -105,17 +105,18 @@ def still_ankle_level(ankles: np.ndarray, up: np.ndarray, fps: float, min_share:
     return float(np.median(height[frames, lower][still]))
 
 
-def still_and_down(positions: np.ndarray, fps: float, ground_ankle_y: float,
+def still_and_down(positions: np.ndarray, fps: float, ground_ankle_y: float | np.ndarray,
                    view_axis: np.ndarray | None = None,
                    above_tol: float = ABOVE_TOLERANCE_M, below_tol: float = BELOW_TOLERANCE_M,
                    speed_tol: float = SPEED_TOLERANCE_MPS) -> np.ndarray:
     """`(T, 2)` bool: the (right, left) ankle of world positions `(T, 17, 3)` metres lies between
-    `below_tol` below and `above_tol` above `ground_ankle_y` (its height when standing), and its
+    `below_tol` below and `above_tol` above `ground_ankle_y` (its height when standing; one value,
+    or `(T,)` for a floor whose level changes, `floor_levels`), and its
     speed (`foot_speed`, motion along the camera's viewing ray `view_axis` `(3,)` discounted),
     averaged over `speed_window_frames(fps)`, is below `speed_tol` m/s."""
     feet = positions[:, list(S.FEET)]
     T = feet.shape[0]
-    rise = feet[..., 1] - ground_ankle_y
+    rise = feet[..., 1] - np.asarray(ground_ankle_y, dtype=np.float64)[..., None]
     near = (rise > -below_tol) & (rise < above_tol)
     if T < 2:
         return near
@@ -159,7 +160,7 @@ def add_view_contacts(motion: Motion, camera_centre: np.ndarray, threshold: floa
     return motion.with_(contacts=np.where(added, 1.0, motion.contacts)), int(added.sum())
 
 
-def add_motion_contacts(motion: Motion, ground_ankle_y: float, view_axis: np.ndarray | None = None,
+def add_motion_contacts(motion: Motion, ground_ankle_y: float | np.ndarray, view_axis: np.ndarray | None = None,
                         threshold: float = 0.5) -> tuple[Motion, ContactReport]:
     """World-frame `motion` with contacts where the network said so (p > threshold) or where the
     foot is still at floor level (`still_and_down`; `view_axis` `(3,)`: the camera's viewing

@@ -12,6 +12,7 @@ import numpy as np
 
 from ..motion import Motion
 from .contacts import ContactReport, add_motion_contacts, add_view_contacts
+from .floor_levels import FloorLevels, find_floor_levels
 from .foot_ik import FootIKReport, foot_ik
 from .planted import PlantedReport, keep_planted
 from .world import standing_ankle_height
@@ -32,12 +33,14 @@ class PlantedFeet:
     contact_report: ContactReport | None  # None in camera space or without motion contacts
     ik_report: FootIKReport | None  # None without foot IK
     planted_report: PlantedReport | None = None  # None without a camera centre or a floor
+    floor_levels: FloorLevels | None = None  # None in camera space
 
 
 def plant_feet(motion: Motion, on_floor: bool = True, motion_contacts: bool = True,
                pin: bool = True, view_axis: np.ndarray | None = None,
                camera_centre: np.ndarray | None = None, view_contacts: bool = False,
-               ik_options: Mapping[str, Any] | None = None, floor_y: float = 0.0) -> PlantedFeet:
+               ik_options: Mapping[str, Any] | None = None, floor_y: float = 0.0,
+               hold_levels: bool = False) -> PlantedFeet:
     """Contacts and foot IK for a motion placed by `world.to_world` (`on_floor`: its floor is
     Y = 0, so an ankle in contact stands `standing_ankle_height` above it) or left in camera
     space (no floor: no contacts are read from the motion, and each pin keeps its own mean
@@ -54,8 +57,19 @@ def plant_feet(motion: Motion, on_floor: bool = True, motion_contacts: bool = Tr
     false contacts than it found (bench/RESULTS.md section 17c). ik_options: keyword arguments
     for `foot_ik` over `FLOOR_IK_OPTIONS` (on the floor), for comparing its settings. floor_y:
     the height (metres) of the floor this person stands on, for someone on a box among people
-    filmed together (`world.own_floor_heights`); 0 for the shared floor."""
-    ground_y = float(floor_y) + standing_ankle_height(motion.bones) if on_floor else None
+    filmed together (`world.own_floor_heights`); 0 for the shared floor. On the floor the
+    stretches where the feet stand steadily at another level (stepped or jumped down off
+    something, or up onto it) are always found (`floor_levels.find_floor_levels`, returned as
+    `PlantedFeet.floor_levels`); hold_levels: hold the feet at that level there. Off by default:
+    on the training subjects' climbing clips it halved the root path's error but lost contact F1
+    against labels that know one floor per clip (bench/RESULTS.md section 38)."""
+    floor_levels = None
+    ground_y: float | np.ndarray | None = None
+    if on_floor:
+        ground_y = float(floor_y) + standing_ankle_height(motion.bones)
+        floor_levels = find_floor_levels(motion, floor_y)
+        if hold_levels and floor_levels.levels:
+            ground_y = ground_y + floor_levels.heights
     contact_report = None
     if on_floor and motion_contacts:
         motion, contact_report = add_motion_contacts(motion, ground_y, view_axis)
@@ -78,4 +92,4 @@ def plant_feet(motion: Motion, on_floor: bool = True, motion_contacts: bool = Tr
     if pin:
         options = {**(FLOOR_IK_OPTIONS if on_floor else {}), **(ik_options or {})}
         motion, ik_report = foot_ik(motion, ground_y=ground_y, **options)
-    return PlantedFeet(motion, contact_report, ik_report, planted_report)
+    return PlantedFeet(motion, contact_report, ik_report, planted_report, floor_levels)

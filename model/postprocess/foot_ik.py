@@ -291,7 +291,7 @@ def foot_ik(
     motion: Motion,
     threshold: float = 0.5,
     blend_frames: int = 4,
-    ground_y: float | None = None,
+    ground_y: float | np.ndarray | None = None,
     max_gap_frames: int = 2,
     max_blip_frames: int = 2,
     root_first: bool = False,
@@ -306,8 +306,9 @@ def foot_ik(
     blend_frames: frames of smooth-step blend before and after each contact interval.
     ground_y: in world space, the Y of the ankle centre when standing on the floor
         (`skeleton.ANKLE_HEIGHT_FRACTION * stature` after `to_world`): every pin's height is
-        set to it. None (default, and always in camera space) keeps each pin at its
-        interval's mean ankle height.
+        set to it; `(T,)` for a floor whose level changes (`floor_levels`): each pin at its
+        interval's mean of it. None (default, and always in camera space) keeps each pin at
+        its interval's mean ankle height.
     root_first: move the root first (`root_shift`), then bend the legs for the rest;
     root_vertical_only: that move only along Y; root_smooth_s: its smoothing (seconds);
     root_blend_s: how long it ramps in and out around a contact (None: `blend_frames`).
@@ -338,7 +339,11 @@ def foot_ik(
         csum = np.concatenate([np.zeros((1, 3)), np.cumsum(ankle, axis=0)])
         pins = (csum[ends] - csum[starts]) / (ends - starts)[:, None]
         if ground_y is not None:
-            pins[:, 1] = ground_y if keep_raised_m is None else np.clip(pins[:, 1], ground_y, ground_y + keep_raised_m)
+            ground = np.asarray(ground_y, dtype=np.float64)
+            if ground.ndim:  # per frame: each pin at its interval's mean floor
+                gsum = np.concatenate([[0.0], np.cumsum(np.broadcast_to(ground, (T,)))])
+                ground = (gsum[ends] - gsum[starts]) / (ends - starts)
+            pins[:, 1] = ground if keep_raised_m is None else np.clip(pins[:, 1], ground, ground + keep_raised_m)
         pins_per_leg.append(pins)
         runs_per_leg.append((starts, ends))
 

@@ -85,11 +85,11 @@ def persist_contacts(motion: Motion, camera_centre: np.ndarray, radius_m: float 
     return motion.with_(contacts=np.where(added, 1.0, contacts)), int(added.sum())
 
 
-def slide_onto_floor(motion: Motion, camera_centre: np.ndarray, ground_ankle_y: float,
+def slide_onto_floor(motion: Motion, camera_centre: np.ndarray, ground_ankle_y: float | np.ndarray,
                      threshold: float = 0.5) -> tuple[Motion, int, float]:
     """World-frame `motion` (floor Y = 0) moved, frame by frame, along the ray from
     `camera_centre (3,)` through its root so that the ankles in contact (p > threshold) sit at
-    `ground_ankle_y` on average; frames between planted ones get the interpolated move, the
+    `ground_ankle_y` (one value, or `(T,)` per frame) on average; frames between planted ones get the interpolated move, the
     move is smoothed over `SMOOTH_S`, limited to `MAX_DEPTH_CHANGE` of the distance, and left
     out where the root's ray is flatter than `MIN_RAY_SLOPE`; ankles within `HEIGHT_DEADBAND_M`
     of their height count as on the floor (only the rest of the error is corrected). Returns the motion, the number of
@@ -104,7 +104,7 @@ def slide_onto_floor(motion: Motion, camera_centre: np.ndarray, ground_ankle_y: 
     have = planted.any(axis=1) & (np.abs(slope) > MIN_RAY_SLOPE)
     if T == 0 or not have.any():
         return motion, 0, 0.0
-    error = np.where(planted, ankle_y - ground_ankle_y, 0.0).sum(axis=1) / np.maximum(planted.sum(axis=1), 1)
+    error = np.where(planted, ankle_y - np.asarray(ground_ankle_y, dtype=np.float64)[..., None], 0.0).sum(axis=1) / np.maximum(planted.sum(axis=1), 1)
     # A planted ankle is as much as the labels' own tolerance off its standing height (heel
     # strike, toe off): only what lies beyond it is a depth error.
     error = np.sign(error) * np.maximum(np.abs(error) - HEIGHT_DEADBAND_M, 0.0)
@@ -120,7 +120,8 @@ def slide_onto_floor(motion: Motion, camera_centre: np.ndarray, ground_ankle_y: 
     return motion.with_(root_positions=root + move), int((moved > 1e-4).sum()), float(moved.max())
 
 
-def keep_planted(motion: Motion, camera_centre: np.ndarray, ground_ankle_y: float) -> tuple[Motion, PlantedReport]:
+def keep_planted(motion: Motion, camera_centre: np.ndarray,
+                 ground_ankle_y: float | np.ndarray) -> tuple[Motion, PlantedReport]:
     """`slide_onto_floor` with the contacts `persist_contacts` carries; the motion keeps its own
     contacts. Carried contacts steer only the depth: output as contacts (so foot IK pinned
     them), they cost contact precision on training subjects (CMU 02 + HDM05 bk: 0.90 -> 0.88 at

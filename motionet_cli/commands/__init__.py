@@ -107,6 +107,16 @@ FootIKOpt = Annotated[
     bool,
     typer.Option("--foot-ik/--no-foot-ik", help="Pin feet in contact with the floor (removes foot sliding).", rich_help_panel=POST_PANEL),
 ]
+FloorLevelsOpt = Annotated[
+    bool,
+    typer.Option(
+        "--floor-levels",
+        help="Where the feet stand steadily at another level for half a second or more (stepped or jumped "
+        "down off something, or up onto it), hold their contacts there instead of on the one floor. "
+        "The levels are reported either way.",
+        rich_help_panel=POST_PANEL,
+    ),
+]
 CameraSpaceOpt = Annotated[
     bool,
     typer.Option(
@@ -263,7 +273,7 @@ def parse_focal(text: str | None) -> tuple[float | None, float | None]:
 def pipeline_options(
     height: float | None, focal: str | None, units: Units, foot_ik: bool, camera_space: bool,
     edits: ExportEdits | None = None, camera_pitch: float | None = None, camera_roll: float | None = None,
-    scene_lines: bool = True, focal_from_scene: bool | None = False,
+    scene_lines: bool = True, focal_from_scene: bool | None = False, floor_levels: bool = False,
 ) -> PipelineOptions:
     """Validate the shared option values (one-line CliError) and bundle them. `edits` are
     checked here for values no clip accepts, and against the clip once its length is known."""
@@ -275,6 +285,8 @@ def pipeline_options(
         except ValueError as exc:
             raise CliError(f"{flag}: {exc}") from None
     tilt = CameraTilt(camera_pitch, camera_roll)
+    if camera_space and floor_levels:
+        raise CliError("--floor-levels holds the feet on floors, which --camera-space does not have")
     if camera_space and tilt.given:
         raise CliError(f"--camera-{tilt.given[0]} sets the world frame's up, which --camera-space does not use")
     if height is not None:
@@ -305,6 +317,7 @@ def pipeline_options(
         height_m=height, focal_px=focal_px, focal_35mm=focal_35mm, units=units.value, foot_ik=foot_ik,
         camera_space=camera_space,
         edits=edits, camera_tilt=tilt, scene_lines=scene_lines, focal_from_scene=focal_from_scene,
+        floor_levels=floor_levels,
     )
 
 

@@ -26,6 +26,7 @@ from . import (
     EndOpt,
     FocalFromSceneOpt,
     FocalOpt,
+    FloorLevelsOpt,
     FootIKOpt,
     HeightOpt,
     InPlaceOpt,
@@ -112,6 +113,7 @@ def keypoints(
     refine: RefineOpt = True,
     depth_mirror: DepthMirrorOpt = True,
     foot_ik: FootIKOpt = True,
+    floor_levels: FloorLevelsOpt = False,
     camera_space: CameraSpaceOpt = False,
     camera_pitch: CameraPitchOpt = None,
     camera_roll: CameraRollOpt = None,
@@ -146,7 +148,8 @@ def keypoints(
         raise CliError("--focal-from-scene reads the scene's edges: pass the video the keypoints came from with "
                        "--scene-video")
     options = pipeline_options(height, focal, units, foot_ik, camera_space, edits, camera_pitch, camera_roll,
-                               focal_from_scene=False if scene_video is None else focal_from_scene)
+                               focal_from_scene=False if scene_video is None else focal_from_scene,
+                               floor_levels=floor_levels)
     if not fps > 0:
         raise CliError(f"--fps must be positive, got {fps:g}")
     size = PL.parse_image_size(image_size) if image_size is not None else None

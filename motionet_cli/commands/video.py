@@ -23,6 +23,7 @@ from . import (
     EndOpt,
     FocalFromSceneOpt,
     FocalOpt,
+    FloorLevelsOpt,
     FootIKOpt,
     HeightOpt,
     InPlaceOpt,
@@ -162,6 +163,7 @@ def video(
     refine: RefineOpt = True,
     depth_mirror: DepthMirrorOpt = True,
     foot_ik: FootIKOpt = True,
+    floor_levels: FloorLevelsOpt = False,
     camera_space: CameraSpaceOpt = False,
     camera_pitch: CameraPitchOpt = None,
     camera_roll: CameraRollOpt = None,
@@ -193,7 +195,7 @@ def video(
     # Cheap checks first: option values, then inputs, then every output path.
     edits = ExportEdits(start_s=start, end_s=end, fps=fps, in_place=in_place, tpose_frame=tpose_frame)
     options = pipeline_options(height, focal, units, foot_ik, camera_space, edits, camera_pitch, camera_roll,
-                               scene_lines, focal_from_scene)
+                               scene_lines, focal_from_scene, floor_levels)
     every_person = person is not None and person.strip().lower() == "all"
     rank = None if every_person else parse_person(person)
     if every_person and detector is not DetectorName.blazepose:
