@@ -189,7 +189,8 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
     contacts = getattr(r, "contact_report", None)
     if contacts is not None:
         rows.append(("foot contacts", f"{contacts.from_network} (frame, foot) from the network, "
-                                      f"{contacts.added_from_motion} added where a foot stays still on the floor"))
+                                      f"{contacts.added_from_motion} added from the motion (a foot still on the "
+                                      "floor, or the lower foot carrying the body)"))
     planted = getattr(r, "planted_report", None)
     if planted is not None:
         rows.append(("feet on the floor", "no depth change needed" if planted.frames_slid == 0 else

@@ -160,3 +160,33 @@ def test_still_ankle_level_needs_a_still_foot():
     running[:, 1, 1] += 0.2
     assert still_ankle_level(running, np.array([0.0, 1.0, 0.0]), 30.0) is None
     assert still_ankle_level(running[:1], np.array([0.0, 1.0, 0.0]), 30.0) is None
+
+
+def test_the_lower_foot_carries_a_frame_with_no_contact():
+    """`lower_foot_supports`, frame by frame on hand-placed ankles (standing ankle height 0.07 m):
+    the lower foot is planted where neither foot is down, the network gives it more than 0.25,
+    and it lies from 80 mm below to 80 mm above its standing height; never the higher foot."""
+    from model.postprocess.contacts import lower_foot_supports
+
+    ground = 0.07
+    #            (right y, left y), (p right, p left), already down
+    frames = [((0.12, 0.30), (0.40, 0.00), (False, False)),  # stance right 5 cm up, p 0.4: planted
+              ((0.30, 0.13), (0.00, 0.30), (False, False)),  # stance left: planted
+              ((0.20, 0.22), (0.30, 0.30), (False, False)),  # both 13+ cm up (a jump's flight): none
+              ((0.10, 0.30), (0.10, 0.00), (False, False)),  # the network reads it airborne: none
+              ((-1.90, 0.30), (0.40, 0.00), (False, False)),  # 2 m under the floor: not this floor
+              ((0.10, 0.30), (0.40, 0.00), (False, True)),  # a foot already down: nothing added
+              ((0.00, 0.30), (0.40, 0.00), (False, False))]  # 7 cm below the standing height: planted
+    positions = np.zeros((len(frames), S.NUM_JOINTS, 3))
+    feet = list(S.FEET)
+    for t, ((right_y, left_y), _, _) in enumerate(frames):
+        positions[t, feet, 1] = (right_y, left_y)
+    probability = np.array([p for _, p, _ in frames])
+    down = np.array([d for _, _, d in frames])
+    expected = np.array([[True, False], [False, True], [False, False], [False, False], [False, False],
+                         [False, False], [True, False]])
+    np.testing.assert_array_equal(lower_foot_supports(positions, probability, down, ground), expected)
+    # a floor height per frame (floor_levels): the frame 2 m down stands on a floor there
+    levels = np.full(len(frames), ground)
+    levels[4] = ground - 1.95
+    assert lower_foot_supports(positions, probability, down, levels)[4].tolist() == [True, False]

@@ -42,6 +42,10 @@ SPEED_TOLERANCE_MPS = 0.3
 SPEED_WINDOW_S = 0.3
 DEPTH_SPEED_WEIGHT = 0.25  # how much motion along the camera's viewing ray counts
 VIEW_STILL_MIN_S = 0.5  # `still_in_view`: a foot still in the image this long is planted
+# `lower_foot_supports`: the lower foot of a frame with no contact is planted when the network
+# gives it at least this probability and it lies at most this far above its standing height.
+SUPPORT_MIN_PROBABILITY = 0.25
+SUPPORT_ABOVE_TOLERANCE_M = 4.0 * CONTACT_HEIGHT_M  # 80 mm
 
 
 @dataclass(frozen=True)
@@ -160,13 +164,42 @@ def add_view_contacts(motion: Motion, camera_centre: np.ndarray, threshold: floa
     return motion.with_(contacts=np.where(added, 1.0, motion.contacts)), int(added.sum())
 
 
+def lower_foot_supports(positions: np.ndarray, probability: np.ndarray, down: np.ndarray,
+                        ground_ankle_y: float | np.ndarray) -> np.ndarray:
+    """`(T, 2)` bool: in each frame where neither foot is `down` `(T, 2)`, the lower ankle of
+    world positions `(T, 17, 3)` metres, when the network's contact `probability` `(T, 2)` for
+    it exceeds `SUPPORT_MIN_PROBABILITY` and it lies between `BELOW_TOLERANCE_M` below and
+    `SUPPORT_ABOVE_TOLERANCE_M` above `ground_ankle_y` (one value or `(T,)`).
+
+    Why: walking and standing have no flight phase, so some foot carries the body in every
+    frame. On real footage of a small, distant walker (the Sports2D demo's second person) the
+    stance foot jitters at 0.2-1.2 m/s and 3-9 cm above its standing height, too fast for the
+    still-foot rule, and the network gives it 0.3-0.66, under its threshold; the swinging foot
+    is the higher one. A jump's flight keeps both feet higher, and the probability bound keeps
+    out frames the network reads as airborne."""
+    feet_y = positions[:, list(S.FEET), 1]
+    T = feet_y.shape[0]
+    frames = np.arange(T)
+    lower = np.argmin(feet_y, axis=1)
+    rise = feet_y[frames, lower] - np.broadcast_to(np.asarray(ground_ankle_y, dtype=np.float64), (T,))
+    supports = ((~np.asarray(down).any(axis=1)) & (np.asarray(probability)[frames, lower] > SUPPORT_MIN_PROBABILITY)
+                & (rise > -BELOW_TOLERANCE_M) & (rise < SUPPORT_ABOVE_TOLERANCE_M))
+    out = np.zeros((T, 2), dtype=bool)
+    out[frames[supports], lower[supports]] = True
+    return out
+
+
 def add_motion_contacts(motion: Motion, ground_ankle_y: float | np.ndarray, view_axis: np.ndarray | None = None,
                         threshold: float = 0.5) -> tuple[Motion, ContactReport]:
-    """World-frame `motion` with contacts where the network said so (p > threshold) or where the
+    """World-frame `motion` with contacts where the network said so (p > threshold), where the
     foot is still at floor level (`still_and_down`; `view_axis` `(3,)`: the camera's viewing
-    direction in the world frame, `WorldAlignment.view_axis`); added contacts get probability 1."""
+    direction in the world frame, `WorldAlignment.view_axis`), and, in frames with neither,
+    where the lower foot carries the body (`lower_foot_supports`); added contacts get
+    probability 1."""
     said = np.asarray(motion.contacts) > threshold
-    rule = still_and_down(motion.positions(), motion.fps, ground_ankle_y, view_axis)
+    positions = motion.positions()
+    rule = still_and_down(positions, motion.fps, ground_ankle_y, view_axis)
+    rule |= lower_foot_supports(positions, motion.contacts, said | rule, ground_ankle_y)
     added = rule & ~said
     contacts = np.where(added, 1.0, motion.contacts)
     return motion.with_(contacts=contacts), ContactReport(int(said.sum()), int(added.sum()))
