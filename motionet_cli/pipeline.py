@@ -217,6 +217,19 @@ class MotionReport:
         the pitch: given (`--focal`) or the scene's walls', not the default or a recorded one."""
         return not (self.focal_is_default or self.focal_recorded)
 
+    def floor_heights(self, frames: int, fps: float):
+        """`(frames,)` metres: the world Y of the floor under this person in each frame at `fps`,
+        from their own floor (`own_floor_m`) and the stretches at another level
+        (`floor_levels_s`), for the preview's grid; None where it is Y = 0 throughout."""
+        if not self.own_floor_m and not self.floor_levels_s:
+            return None
+        import numpy as np
+
+        heights = np.full(frames, float(self.own_floor_m))
+        for start_s, end_s, height in self.floor_levels_s:
+            heights[int(round(start_s * fps)):int(round(end_s * fps))] += height
+        return heights
+
     def world_notes(self) -> dict:
         """What the NPZ's JSON keeps beside the world frame (`outputs.PersonOutputs.world_notes`):
         "network", which MotioNet lifted the clip, where the predictor says; "focal_px" and "focal_from" ("given", "recorded",
@@ -622,6 +635,7 @@ def write_views(
             stats = render_pipeline_preview(
                 job.preview, motion, kp, report.world_alignment, report.focal_px, report.world_aligned,
                 video=video, progress=update, lens_k1=report.lens_k1 or 0.0,
+                floor_heights=report.floor_heights(motions[0].num_frames, motions[0].fps),
             )
         reporter.note(stats.summary())
         written.append(job.preview)

@@ -405,3 +405,28 @@ def test_preview_of_two_people_draws_each_in_their_own_colour():
     assert abs(r.framing.track[0][0]) < 0.05
     with pytest.raises(ValueError, match="keypoint sets"):
         preview.PreviewRenderer(clips, kps[:1], cam)
+
+
+def test_preview_grid_stands_at_the_floor_under_the_person():
+    """`floor_heights` (someone on a box, a floor at another level): each frame's grids, in the
+    camera and the side view, lie at that frame's height; without it at Y = 0; without a floor
+    none. `MotionReport.floor_heights` builds the heights from the report, in frames."""
+    from dataclasses import replace
+
+    from motionet_cli import pipeline as P
+
+    motion = tpose_motion(T=4, root=(0.0, 0.3, -4.0))
+    kp = fake_keypoints(4, size=(400, 300))
+    cam = CV.camera_from_alignment(np.eye(3), np.zeros(3), 500.0, (400, 300))
+    clip = scene.clip_from_motion(motion)
+    heights = np.array([0.0, 0.0, -2.0, -2.0])
+    r = preview.PreviewRenderer(clip, kp, cam, floor_heights=heights)
+    for t, y in enumerate(heights):
+        assert [g.y for g in r.grids(t)] == [y, y]
+    assert [g.y for g in preview.PreviewRenderer(clip, kp, cam).grids(2)] == [0.0, 0.0]
+    assert preview.PreviewRenderer(clip, kp, cam, floor=False, floor_heights=heights).grids(2) == (None, None)
+    report = P.MotionReport(height_m=1.75, height_is_default=True, focal_px=800.0, focal_is_default=True,
+                            rescaled=False, world_aligned=True, foot_ik=True)
+    assert report.floor_heights(4, 30.0) is None
+    stepped = replace(report, own_floor_m=0.5, floor_levels_s=((2 / 30, 4 / 30, -2.0),))
+    np.testing.assert_allclose(stepped.floor_heights(4, 30.0), [0.5, 0.5, -1.5, -1.5])

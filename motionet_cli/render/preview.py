@@ -23,7 +23,8 @@ from model import skeleton as S
 
 from .camera_view import ViewCamera, camera_from_alignment, fit_distance, orbit_camera, yaw_of_camera
 from .draw import PALETTE, Palette, canvas, draw_keypoints, draw_label, draw_legend, joint_colours, joint_side
-from .scene import ORBIT_FOCAL_PER_HEIGHT, SkeletonClip, clip_from_motion, framing, grid_for, render_view, style_for
+from .scene import (ORBIT_FOCAL_PER_HEIGHT, GridSpec, SkeletonClip, clip_from_motion, framing, grid_for, render_view,
+                    style_for)
 from .writers import video_writer
 
 PREVIEW_HEIGHT = 480
@@ -93,10 +94,14 @@ class PreviewRenderer:
     keypoints: the 2D keypoints the motion came from (same frames), one per clip.
     camera: the video's camera in that world frame, at the keypoints' full image size.
     floor: draw the ground grid (off for --camera-space, which has no floor).
+    floor_heights: `(T,)` metres, the height of the floor under the first person per frame
+        (`--person all`: someone on a box; a floor at another level, `postprocess.floor_levels`),
+        where the grid is drawn; None: Y = 0 throughout.
     """
 
     def __init__(self, clip: SkeletonClip | Sequence[SkeletonClip], keypoints: Keypoints2D | Sequence[Keypoints2D],
-                 camera: ViewCamera, floor: bool = True, height: int = PREVIEW_HEIGHT, palette: Palette = PALETTE):
+                 camera: ViewCamera, floor: bool = True, height: int = PREVIEW_HEIGHT, palette: Palette = PALETTE,
+                 floor_heights: np.ndarray | None = None):
         self.clips = (clip,) if isinstance(clip, SkeletonClip) else tuple(clip)
         self.keypoint_sets = (keypoints,) if isinstance(keypoints, Keypoints2D) else tuple(keypoints)
         if not self.clips or len(self.clips) != len(self.keypoint_sets):
@@ -130,6 +135,7 @@ class PreviewRenderer:
         self.side_focal = ORBIT_FOCAL_PER_HEIGHT * self.height
         self.side_distance = fit_distance(max(self.framing.person_extent_m, 2.0), self.side_focal, self.height, 0.85)
         self.camera_grid = grid_for(self.framing) if floor else None
+        self.floor_heights = None if floor_heights is None or not floor else np.asarray(floor_heights, dtype=np.float64)
 
     @property
     def size(self) -> tuple[int, int]:
@@ -180,11 +186,23 @@ class PreviewRenderer:
                               colours=colours, palette=self.palette, image=img)
         return draw_label(img, label, palette=self.palette)
 
+    def grids(self, t: int) -> tuple[GridSpec | None, GridSpec | None]:
+        """The floor grids of frame `t` for the camera view (under the whole clip) and the side
+        view (around the performer), at the floor the first person stands on then; None, None
+        without a floor."""
+        if not self.floor:
+            return None, None
+        camera_grid, side_grid = self.camera_grid, grid_for(self.framing, t, follow=True)
+        if self.floor_heights is not None:
+            y = float(self.floor_heights[min(t, len(self.floor_heights) - 1)])
+            camera_grid, side_grid = dataclasses.replace(camera_grid, y=y), dataclasses.replace(side_grid, y=y)
+        return camera_grid, side_grid
+
     def render(self, t: int, frame: np.ndarray | None = None) -> np.ndarray:
         """The composite `(height, width, 3)` BGR frame for frame `t` and its input image."""
         left = self.input_panel(t, frame)
-        middle = self._view(t, self.camera, self.camera_grid, "3D, camera view")
-        side_grid = grid_for(self.framing, t, follow=True) if self.floor else None
+        camera_grid, side_grid = self.grids(t)
+        middle = self._view(t, self.camera, camera_grid, "3D, camera view")
         right = self._view(t, self.side_camera(t), side_grid, "3D, side view")
         return np.concatenate([left, middle, right], axis=1)
 
@@ -234,6 +252,7 @@ def render_pipeline_preview(
     video: str | Path | None = None,
     progress: Callable[[int, int], None] | None = None,
     lens_k1: float = 0.0,
+    floor_heights: np.ndarray | None = None,
 ) -> PreviewStats:
     """The pipeline's preview: `motion` (a `model.motion.Motion` after post-processing, or one
     per person for `--person all`, all in one world frame), the `keypoints` it came from (one
@@ -241,7 +260,8 @@ def render_pipeline_preview(
     people) and focal length that relate it to the video's camera, and the input `video` (None
     for OpenPose input: keypoints on a blank canvas of the image size). `lens_k1`: the lens
     distortion the scene's edges showed (`MotionReport.lens_k1`), which the motion was read
-    without: the joints are drawn through it, onto the video's bent image."""
+    without: the joints are drawn through it, onto the video's bent image. `floor_heights`:
+    see `PreviewRenderer`."""
     several = isinstance(motion, (list, tuple))
     clips = [clip_from_motion(m) for m in motion] if several else clip_from_motion(motion)
     first = keypoints[0] if several else keypoints
@@ -249,7 +269,7 @@ def render_pipeline_preview(
         camera = camera_from_alignment(np.eye(3), np.zeros(3), focal_px, first.image_size, lens_k1)
     else:
         camera = camera_from_alignment(alignment.matrix(), alignment.translation, focal_px, first.image_size, lens_k1)
-    renderer = PreviewRenderer(clips, keypoints, camera, floor=world_aligned)
+    renderer = PreviewRenderer(clips, keypoints, camera, floor=world_aligned, floor_heights=floor_heights)
     frames = None
     if video is not None:
         from detectors.video import iter_frames
