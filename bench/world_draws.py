@@ -32,7 +32,8 @@ SAME_IN_EVERY_DRAW = ("clips", "frames", "clean", "fit", "gravity_weights", "hig
 # Per-variant numbers summarised (`world_eval.WorldMetrics` field names), with their labels.
 METRICS = (("lean_from_vertical_error_deg", "issue lean (°)"), ("torso_lean_error_deg", "strict lean (°)"),
            ("gravity_mpjpe_mm", "gravity-aligned MPJPE (mm)"), ("pmpjpe_mm", "P-MPJPE (mm)"),
-           ("up_error_deg", "world up (°)"), ("floor_error_mm", "floor (mm)"))
+           ("up_error_deg", "world up (°)"), ("floor_error_mm", "floor (mm)"),
+           ("contact_f1_right", "contact F1 right"), ("contact_f1_left", "contact F1 left"))
 
 
 def heaviest_clip(per_clip: list[dict]) -> tuple[str, float, float]:
@@ -79,8 +80,9 @@ def table(summary: dict) -> str:
     for v, entry in summary["variants"].items():
         for key, label in METRICS:
             m = entry[key]
-            lines.append(f"| {v} | {label} | " + " | ".join(f"{x:.2f}" for x in m["draws"])
-                         + f" | {m['mean']:.2f} ± {m['sd']:.2f} |")
+            digits = 3 if key.startswith("contact_f1") else 2  # F1 moves in the third decimal
+            lines.append(f"| {v} | {label} | " + " | ".join(f"{x:.{digits}f}" for x in m["draws"])
+                         + f" | {m['mean']:.{digits}f} ± {m['sd']:.{digits}f} |")
         if "heaviest" in entry:
             lines.append(f"| {v} | heaviest clip: its lean (its share of the mean) | "
                          + " | ".join(f"{h['clip']} {h['lean_deg']:.1f}° ({h['share_deg']:.2f}°)" for h in entry["heaviest"])

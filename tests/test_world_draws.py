@@ -25,7 +25,7 @@ def draws():
 def _run(seed: int, lean: float, clip_leans: tuple[float, float], clean: bool = True) -> dict:
     metrics = {key: lean + i for i, (key, _) in enumerate(
         (("lean_from_vertical_error_deg", 0), ("torso_lean_error_deg", 0), ("gravity_mpjpe_mm", 0), ("pmpjpe_mm", 0),
-         ("up_error_deg", 0), ("floor_error_mm", 0)))}
+         ("up_error_deg", 0), ("floor_error_mm", 0), ("contact_f1_right", 0), ("contact_f1_left", 0)))}
     per_clip = [{"clip": "a", "frames": 30, "lean_from_vertical_deg": clip_leans[0]},
                 {"clip": "b", "frames": 10, "lean_from_vertical_deg": clip_leans[1]}]
     return {"clips": 2, "frames": 40, "clean": clean, "fit": "", "gravity_weights": "g.pt", "high_view_weights": None,
@@ -40,6 +40,7 @@ def test_mean_and_spread_over_draws_by_hand(draws):
     assert lean["mean"] == pytest.approx(4.0)
     assert lean["sd"] == pytest.approx(1.0)  # sample sd of 4, 5, 3
     assert summary["variants"]["oracle"]["floor_error_mm"]["mean"] == pytest.approx(9.0)  # 4 + 5 offsets
+    assert summary["variants"]["oracle"]["contact_f1_left"]["draws"] == [11.0, 12.0, 10.0]  # lean + 7
     assert summary["seeds"] == [1, 2, 3]
 
 
