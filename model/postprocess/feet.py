@@ -61,8 +61,9 @@ def plant_feet(motion: Motion, on_floor: bool = True, motion_contacts: bool = Tr
     stretches where the feet stand steadily at another level (stepped or jumped down off
     something, or up onto it) are always found (`floor_levels.find_floor_levels`, returned as
     `PlantedFeet.floor_levels`); hold_levels: hold the feet at that level there. Off by default:
-    on the training subjects' climbing clips it halved the root path's error but lost contact F1
-    against labels that know one floor per clip (bench/RESULTS.md section 38)."""
+    on the training subjects it cut the root path's error by 10 % clean and 30 % noisy, all in
+    the two climbing clips, but lost 0.05 of contact F1 against labels that know one floor per
+    clip (bench/RESULTS.md section 38b)."""
     floor_levels = None
     ground_y: float | np.ndarray | None = None
     if on_floor:

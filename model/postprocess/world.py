@@ -245,8 +245,9 @@ def to_world_shared(
     were 0.5 m apart, tests/test_postprocess_world_shared.py). The floor's level is the lowest
     at which anyone's feet are in contact (the median of their contact ankles along world up),
     so someone on a box stands above Y = 0 and the others on it, as far as the network's
-    depths agree (`own_floor_heights` then says where each stands); Y = 0 lies below that level by the first person's ankle height; the first
-    person starts at X = Z = 0 facing +Z, and the others keep where they were relative to them.
+    depths agree (`own_floor_heights` then says where each stands); Y = 0 lies below that level
+    by the first person's ankle height; the first person starts at X = Z = 0 facing +Z, and the
+    others keep where they were relative to them.
     """
     if not motions:
         raise ValueError("no motion to place")
@@ -305,7 +306,9 @@ def to_world_shared(
 
 # A person whose own contacts lie within this share of their stature of the shared floor stands
 # on it: a step or the network's depth error, not a box. A tenth of the stature (17 cm at 1.75 m)
-# is one stair's rise; it is a physical bound, not fitted.
+# is one stair's rise; it is a physical bound, not fitted. It can be smaller than the floor
+# levels' quarter (`floor_levels`): a person held on their own contacts' level is held as
+# following them alone would hold them, so a depth error here costs no more than it does there.
 SAME_FLOOR_STATURE_SHARE = 0.1
 
 
