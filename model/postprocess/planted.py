@@ -89,8 +89,9 @@ def slide_onto_floor(motion: Motion, camera_centre: np.ndarray, ground_ankle_y: 
                      threshold: float = 0.5) -> tuple[Motion, int, float]:
     """World-frame `motion` (floor Y = 0) moved, frame by frame, along the ray from
     `camera_centre (3,)` through its root so that the ankles in contact (p > threshold) sit at
-    `ground_ankle_y` (one value, or `(T,)` per frame) on average; frames between planted ones get the interpolated move, the
-    move is smoothed over `SMOOTH_S`, limited to `MAX_DEPTH_CHANGE` of the distance, and left
+    `ground_ankle_y` (one value, or `(T,)` per frame) on average; frames between planted ones
+    get the interpolated move, the move is smoothed over `SMOOTH_S`, limited to
+    `MAX_DEPTH_CHANGE` of the distance, and left
     out where the root's ray is flatter than `MIN_RAY_SLOPE`; ankles within `HEIGHT_DEADBAND_M`
     of their height count as on the floor (only the rest of the error is corrected). Returns the motion, the number of
     frames that moved and the largest move in metres."""
@@ -104,7 +105,8 @@ def slide_onto_floor(motion: Motion, camera_centre: np.ndarray, ground_ankle_y: 
     have = planted.any(axis=1) & (np.abs(slope) > MIN_RAY_SLOPE)
     if T == 0 or not have.any():
         return motion, 0, 0.0
-    error = np.where(planted, ankle_y - np.asarray(ground_ankle_y, dtype=np.float64)[..., None], 0.0).sum(axis=1) / np.maximum(planted.sum(axis=1), 1)
+    rise = ankle_y - np.asarray(ground_ankle_y, dtype=np.float64)[..., None]  # (T, 2)
+    error = np.where(planted, rise, 0.0).sum(axis=1) / np.maximum(planted.sum(axis=1), 1)
     # A planted ankle is as much as the labels' own tolerance off its standing height (heel
     # strike, toe off): only what lies beyond it is a depth error.
     error = np.sign(error) * np.maximum(np.abs(error) - HEIGHT_DEADBAND_M, 0.0)
