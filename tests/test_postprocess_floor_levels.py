@@ -74,3 +74,24 @@ def test_standing_or_hanging_on_something_is_a_level():
         (start, end, height), = find_floor_levels(up).levels
         # its ends within the 0.5 s (15-frame) window that reads the lower ankle
         assert height == pytest.approx(0.6, abs=0.01) and 30 <= start <= 38 and 82 <= end <= 90
+
+
+def test_the_command_line_takes_floor_levels_and_refuses_it_in_camera_space(tmp_path, capsys, monkeypatch):
+    """`motionet keypoints ... --floor-levels` runs (the option reaches the pipeline: the fake
+    predictor's motion has no level, so nothing is held and the JSON notes none); with
+    --camera-space it is refused in one line, exit 2."""
+    import json
+
+    from motionet_cli.app import main
+    from test_cli_fakes import FakePredictor, install_fake_predictor, write_openpose_folder
+
+    install_fake_predictor(monkeypatch, FakePredictor())
+    folder = write_openpose_folder(tmp_path / "kp", 12)
+    out = tmp_path / "walk.npz"
+    assert main(["keypoints", str(folder), "-o", str(out), "--fps", "30", "--floor-levels"]) == 0
+    assert "floor_levels" not in json.loads(out.with_suffix(".json").read_text())["world"]
+    capsys.readouterr()
+    code = main(["keypoints", str(folder), "-o", str(tmp_path / "x.bvh"), "--fps", "30", "--floor-levels",
+                 "--camera-space"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "--floor-levels" in err[0] and "--camera-space" in err[0], err
