@@ -33,6 +33,7 @@ from scipy.ndimage import percentile_filter
 
 from .. import skeleton as S
 from ..motion import Motion
+from .world import standing_ankle_height
 
 # A level is another floor when it lies at least this share of the stature from the floor (see
 # the module docstring for why a quarter and not a stair's rise).
@@ -79,8 +80,6 @@ def find_floor_levels(motion: Motion, floor_y: float = 0.0,
     T = motion.num_frames
     if T == 0:
         return FloorLevels.flat(0)
-    from .world import standing_ankle_height
-
     bones = np.asarray(motion.bones, dtype=np.float64)
     step = min_step_share * S.stature(bones)
     lower = motion.positions()[:, list(S.FEET), 1].min(axis=1) - (float(floor_y) + standing_ankle_height(bones))
