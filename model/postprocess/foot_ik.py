@@ -246,6 +246,34 @@ def solve_two_bone(
     return TwoBoneSolution(knee=new_knee, ankle=new_ankle, reached=reached)
 
 
+def bend_leg(rotations: np.ndarray, positions: np.ndarray, leg: tuple[int, int, int], frames: np.ndarray,
+             targets: np.ndarray, lengths: np.ndarray, root_rotation: Rotation | None = None) -> np.ndarray:
+    """Rewrite the hip and knee local rotations of `leg` (hip, knee, ankle joint indices) in
+    `rotations (T, 17, 4)` (in place) so that FK puts its ankle on `targets (N, 3)` metres at
+    `frames (N,)`, by `solve_two_bone`; `positions (T, 17, 3)` are the motion's FK positions
+    (with any root shift already applied), `lengths (17,)` each joint's bone length
+    (`skeleton.per_joint_lengths`), `root_rotation` the root's rotations at `frames` (read from
+    `rotations` when None). The thigh is swung onto the new knee and the swung shin onto the new
+    ankle by the smallest rotations, so the leg's twist is kept, and each quaternion keeps the
+    sign of the one it replaces. Returns `(N,)` bool: whether each target was within reach."""
+    hip_j, knee_j, ankle_j = leg
+    g0 = Q.to_scipy(rotations[frames, 0]) if root_rotation is None else root_rotation
+    g_hip = g0 * Q.to_scipy(rotations[frames, hip_j])
+    g_knee = g_hip * Q.to_scipy(rotations[frames, knee_j])
+    hip, knee, ank = positions[frames, hip_j], positions[frames, knee_j], positions[frames, ankle_j]
+    sol = solve_two_bone(hip, knee, ank, targets, lengths[knee_j], lengths[ankle_j],
+                         forward=g_hip.apply(np.array([0.0, 0.0, 1.0])))
+    swing_thigh = rotations_between(knee - hip, sol.knee - hip)
+    swing_shin = rotations_between(swing_thigh.apply(ank - knee), sol.ankle - sol.knee)
+    new_hip = swing_thigh * g_hip
+    new_knee = swing_shin * swing_thigh * g_knee
+    for joint, q in ((hip_j, g0.inv() * new_hip), (knee_j, new_hip.inv() * new_knee)):
+        quat = Q.from_scipy(q, (len(frames),))
+        same_side = np.sum(quat * rotations[frames, joint], axis=-1, keepdims=True) >= 0
+        rotations[frames, joint] = np.where(same_side, quat, -quat)
+    return sol.reached
+
+
 # ---------------------------------------------------------------- the pass
 
 
@@ -376,24 +404,8 @@ def foot_ik(
             unreachable.append(0)
             continue
 
-        g0 = root_rot[frames]
-        g_hip = g0 * Q.to_scipy(rotations[frames, hip_j])
-        g_knee = g_hip * Q.to_scipy(rotations[frames, knee_j])
-        hip, knee, ank = pos[frames, hip_j], pos[frames, knee_j], ankle[frames]
-        sol = solve_two_bone(hip, knee, ank, target[frames], lengths[knee_j], lengths[ankle_j],
-                             forward=g_hip.apply(np.array([0.0, 0.0, 1.0])))
-        unreachable.append(int((~sol.reached).sum()))
-
-        # Swing the thigh onto the new knee, then the (swung) shin onto the new ankle: the
-        # smallest rotations, so the leg's twist is kept.
-        swing_thigh = rotations_between(knee - hip, sol.knee - hip)
-        swing_shin = rotations_between(swing_thigh.apply(ank - knee), sol.ankle - sol.knee)
-        new_hip = swing_thigh * g_hip
-        new_knee = swing_shin * swing_thigh * g_knee
-        for joint, q in ((hip_j, g0.inv() * new_hip), (knee_j, new_hip.inv() * new_knee)):
-            quat = Q.from_scipy(q, (len(frames),))
-            same_side = np.sum(quat * rotations[frames, joint], axis=-1, keepdims=True) >= 0
-            rotations[frames, joint] = np.where(same_side, quat, -quat)
+        reached = bend_leg(rotations, pos, (hip_j, knee_j, ankle_j), frames, target[frames], lengths, root_rot[frames])
+        unreachable.append(int((~reached).sum()))
 
     out = motion.with_(rotations=rotations, **changes)
     new_pos = out.positions()
