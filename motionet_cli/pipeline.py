@@ -48,6 +48,7 @@ if TYPE_CHECKING:  # these pull in torch / OpenCV; keep `motionet --help` fast
     from model.postprocess.foot_ik import FootIKReport
     from model.postprocess.contacts import ContactReport
     from model.postprocess.planted import PlantedReport
+    from model.postprocess.sunk_feet import SunkFeetReport
     from model.postprocess.world import WorldAlignment
     from detectors.scene_lines import FrameKeeper
     from model.lens_distortion import LensDistortion
@@ -203,6 +204,9 @@ class MotionReport:
     # ((start_s, end_s, height_m), ...), the height from this person's floor; () for none.
     floor_levels_s: tuple[tuple[float, float, float], ...] = ()
     floor_levels_held: bool = False  # whether their contacts were held there (`--floor-levels`)
+    # The feet the contacts missed that sank through the floor and were lifted onto it after
+    # foot IK (`postprocess.sunk_feet`); None in camera space or with --no-foot-ik.
+    sunk_feet_report: SunkFeetReport | None = None
 
     @property
     def focal(self) -> tuple[float, str]:
@@ -448,6 +452,7 @@ def estimate_motions(
             foot_ik_report=ik_report,
             contact_report=contact_report,
             planted_report=feet.planted_report,
+            sunk_feet_report=feet.sunk_report,
             reprojection=one.reprojection,
             network=one.network,
             scene_vertical=one.scene_vertical,

@@ -220,6 +220,9 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
     else:
         line = r.foot_ik_report.summary() if hasattr(r.foot_ik_report, "summary") else "on"
         rows.append(("foot IK", escape(line.removeprefix("foot IK: "))))
+        sunk = getattr(r, "sunk_feet_report", None)
+        if sunk is not None and sunk.lifted:  # postprocess.sunk_feet: feet the contacts missed
+            rows.append(("feet below the floor", sunk.summary()))
     rows.append(("root", _root(result)))
     rows.extend(_edit_rows(result))
     stages = [

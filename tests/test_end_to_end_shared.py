@@ -42,6 +42,15 @@ def _check(bvh: Path, npz: Path, frames: int, upright_fraction: float) -> dict:
     if contact.any():
         # feet on the ground while in contact (ankle joint centre at its standing height)
         assert np.median(np.abs(feet_y[contact] - ankle_height)) < 0.03
+    # Nothing sinks (`postprocess.sunk_feet`), read from the BVH: every stretch of frames with an
+    # ankle more than 1 mm below its standing height goes deeper than 8 cm somewhere, so it is a
+    # floor at another level (the flip off the shed), not a foot through this one.
+    bvh_feet = pos[:, [idx[S.EXPORT_NAMES[j]] for j in S.FEET], 1]  # metres
+    for k in range(2):
+        below = np.concatenate([[False], bvh_feet[:, k] < ankle_height - 1e-3, [False]])
+        edges = np.flatnonzero(np.diff(below.astype(int)))
+        for start, end in zip(edges[::2], edges[1::2]):
+            assert bvh_feet[start:end, k].min() < ankle_height - 0.08, (k, start, end)
     return {"upright": upright, "contact_frames": int(contact.sum()), "frames": frames}
 
 

@@ -671,6 +671,7 @@ def test_summary_labels_leave_an_80_column_terminal_to_the_values():
     from model.gravity import GravityEstimate, with_scene_vertical
     from model.lens_distortion import LensDistortion
     from model.postprocess.contacts import ContactReport
+    from model.postprocess.sunk_feet import SunkFeetReport
     from model.postprocess.world import WorldAlignment
     from model.scene_focal import SceneFocal
     from model.scene_lines import SceneVertical
@@ -685,11 +686,18 @@ def test_summary_labels_leave_an_80_column_terminal_to_the_values():
     report = replace(_result().report, world_alignment=align, contact_report=ContactReport(40, 25), network="high-view",
                      scene_vertical=found, scene_lens=LensDistortion(k1=-0.095, chains=14, cost_share=0.2),
                      scene_focal=SceneFocal(None, 800.0, frames_read=8, why_not="no two wall directions at right angles"),
-                     depth_mirror_s=((1.0, 3.0),))
+                     depth_mirror_s=((1.0, 3.0),), foot_ik=True,
+                     sunk_feet_report=SunkFeetReport((12, 9), 64.0, 41.0))
     result = _result(report=report, person_choice="person 1 of 3 tracks", source="blazepose: person 1 of 3 tracks",
                      keypoints_dir=Path("clip_keypoints"))
-    labels = [label for label, _ in summary_rows(result)]
-    assert {"camera", "lens", "scene edges", "focal from the scene", "network", "depth reading"} <= set(labels)
+    rows = summary_rows(result)
+    labels = [label for label, _ in rows]
+    assert {"camera", "lens", "scene edges", "focal from the scene", "network", "depth reading",
+            "feet below the floor"} <= set(labels)
+    assert dict(rows)["feet below the floor"] == ("12/9 frames (R/L) lifted onto the floor, from up to 64 mm below it; "
+                                                  "body raised up to 41 mm")
+    no_lift = replace(report, sunk_feet_report=SunkFeetReport((0, 0), 0.0, 0.0))
+    assert "feet below the floor" not in dict(summary_rows(_result(report=no_lift)))
     assert max(len(label) for label in labels) <= MAX_LABEL_CHARS, labels
     console = Console(width=80, record=True, color_system=None)
     console.print(render_summary(result))

@@ -15,6 +15,7 @@ from .contacts import ContactReport, add_motion_contacts, add_view_contacts
 from .floor_levels import FloorLevels, find_floor_levels
 from .foot_ik import FootIKReport, foot_ik
 from .planted import PlantedReport, keep_planted
+from .sunk_feet import SunkFeetReport, lift_sunk_feet
 from .world import standing_ankle_height
 
 
@@ -34,6 +35,7 @@ class PlantedFeet:
     ik_report: FootIKReport | None  # None without foot IK
     planted_report: PlantedReport | None = None  # None without a camera centre or a floor
     floor_levels: FloorLevels | None = None  # None in camera space
+    sunk_report: SunkFeetReport | None = None  # None in camera space or without foot IK
 
 
 def plant_feet(motion: Motion, on_floor: bool = True, motion_contacts: bool = True,
@@ -63,7 +65,8 @@ def plant_feet(motion: Motion, on_floor: bool = True, motion_contacts: bool = Tr
     `PlantedFeet.floor_levels`); hold_levels: hold the feet at that level there. Off by default:
     on the training subjects it cut the root path's error by 10 % clean and 30 % noisy, all in
     the two climbing clips, but lost 0.05 of contact F1 against labels that know one floor per
-    clip (bench/RESULTS.md section 38b)."""
+    clip (bench/RESULTS.md section 38b). With `pin`, on the floor, any foot still below it
+    after foot IK is lifted onto it (`sunk_feet.lift_sunk_feet`, `PlantedFeet.sunk_report`)."""
     floor_levels = None
     ground_y: float | np.ndarray | None = None
     if on_floor:
@@ -89,8 +92,10 @@ def plant_feet(motion: Motion, on_floor: bool = True, motion_contacts: bool = Tr
             motion, again = add_motion_contacts(motion, ground_y, view_axis)
             contact_report = ContactReport(contact_report.from_network,
                                            contact_report.added_from_motion + again.added_from_motion)
-    ik_report = None
+    ik_report = sunk_report = None
     if pin:
         options = {**(FLOOR_IK_OPTIONS if on_floor else {}), **(ik_options or {})}
         motion, ik_report = foot_ik(motion, ground_y=ground_y, **options)
-    return PlantedFeet(motion, contact_report, ik_report, planted_report, floor_levels)
+        if on_floor:  # the feet the contacts missed must not sink through the floor either
+            motion, sunk_report = lift_sunk_feet(motion, ground_y)
+    return PlantedFeet(motion, contact_report, ik_report, planted_report, floor_levels, sunk_report)
