@@ -241,7 +241,9 @@ class MotionReport:
         "depth_mirror_s", the runs read as their upright depth mirror, where there are any;
         "own_floor_m", how far above the shared floor this person stands, where they do not stand
         on it (`--person all`: someone on a box); "floor_levels", [start_s, end_s, height_m] for
-        each stretch where the feet stood at another level, where there are any; and
+        each stretch where the feet stood at another level, where there are any;
+        "feet_lifted", the frames per foot [right, left] lifted back onto the floor after foot IK
+        and the deepest sink in mm (`postprocess.sunk_feet`), where any was; and
         "camera", what the video file names (make, model, lens, recorded focal_35mm), where it
         names anything."""
         notes: dict = {}
@@ -257,6 +259,9 @@ class MotionReport:
             notes["own_floor_m"] = round(float(self.own_floor_m), 3)
         if self.floor_levels_s:
             notes["floor_levels"] = [[round(a, 3), round(b, 3), round(h, 3)] for a, b, h in self.floor_levels_s]
+        sunk = self.sunk_feet_report
+        if sunk is not None and sunk.lifted:
+            notes["feet_lifted"] = {"frames": list(sunk.frames_lifted), "deepest_mm": round(sunk.deepest_mm, 1)}
         camera = self.recorded_camera
         named = {} if camera is None else {k: v for k, v in (("make", camera.make), ("model", camera.model),
                                                                 ("lens", camera.lens_model),

@@ -696,8 +696,10 @@ def test_summary_labels_leave_an_80_column_terminal_to_the_values():
             "feet below the floor"} <= set(labels)
     assert dict(rows)["feet below the floor"] == ("12/9 frames (R/L) lifted onto the floor, from up to 64 mm below it; "
                                                   "body raised up to 41 mm")
+    assert report.world_notes()["feet_lifted"] == {"frames": [12, 9], "deepest_mm": 64.0}
     no_lift = replace(report, sunk_feet_report=SunkFeetReport((0, 0), 0.0, 0.0))
     assert "feet below the floor" not in dict(summary_rows(_result(report=no_lift)))
+    assert "feet_lifted" not in no_lift.world_notes()
     assert max(len(label) for label in labels) <= MAX_LABEL_CHARS, labels
     console = Console(width=80, record=True, color_system=None)
     console.print(render_summary(result))
