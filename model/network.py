@@ -187,15 +187,22 @@ def with_appended_features(state: dict, old_version: int, new_version: int) -> d
     the new features hold, until training teaches it to use them."""
     if (old_version, new_version) != (2, 3):
         raise ValueError(f"cannot grow features {old_version} -> {new_version}")
-    old_n = NUM_FEATURES[old_version]
-    extra = NUM_FEATURES[new_version] - old_n
+    # (C, inputs, k) input weights; E_Q's inputs end with the bones, after the features
+    return with_zero_inputs(state, ("skeleton.body.0.0.weight", "rotation.expand.0.weight"),
+                            NUM_FEATURES[old_version], NUM_FEATURES[new_version] - NUM_FEATURES[old_version])
+
+
+def with_zero_inputs(state: dict, weight_keys: tuple[str, ...], old_features: int, extra: int) -> dict:
+    """`state` with `extra` input features inserted after the first `old_features`: identity
+    standardisation in `norm` (mean 0, std 1) and zero weights in each `(C, inputs, k)` input
+    layer named in `weight_keys`, so the network computes what it did whatever they hold."""
     out = dict(state)
     out["norm.mean"] = torch.cat([state["norm.mean"], torch.zeros(extra, 1, dtype=state["norm.mean"].dtype)])
     out["norm.std"] = torch.cat([state["norm.std"], torch.ones(extra, 1, dtype=state["norm.std"].dtype)])
-    for key in ("skeleton.body.0.0.weight", "rotation.expand.0.weight"):  # (C, inputs, k); E_Q's inputs end with the bones
+    for key in weight_keys:
         w = state[key]
         pad = torch.zeros(w.shape[0], extra, w.shape[2], dtype=w.dtype)
-        out[key] = torch.cat([w[:, :old_n], pad, w[:, old_n:]], dim=1)
+        out[key] = torch.cat([w[:, :old_features], pad, w[:, old_features:]], dim=1)
     return out
 
 

@@ -14,6 +14,12 @@ Version 3 (55) adds, to every frame, the clip's world up in the camera frame `(3
 gravity estimate's, `model.gravity`, at inference): a body seen from high above looks, in 2D,
 like one leaning toward a level camera, or like a farther body that does not lean at all, and
 only the camera's pitch tells these apart (`bench/RESULTS.md` section 19d).
+Version 4 (55) adds, to version 2, where the root is in the image `(2,)` (its normalised
+coordinates, x `POSITION_SCALE`) and how large the body is in each frame against the clip's
+scale (the log of their ratio, x `POSITION_SCALE`): a view network reading the keypoints of a
+camera turned to the performer (`camera.rectify_to_subject`) then sees where the body stands
+off that axis and how its size changes as it nears, the perspective that shows the camera's
+pitch (a walker's feet move down the image as they come nearer).
 """
 
 from __future__ import annotations
@@ -25,11 +31,16 @@ from . import skeleton as S
 
 NUM_FEATURES = {1: (S.NUM_JOINTS - 1) * 2 + 2 + S.NUM_JOINTS, 2: (S.NUM_JOINTS - 1) * 2 + 3 + S.NUM_JOINTS}
 NUM_FEATURES[3] = NUM_FEATURES[2] + 3
-GRAVITY_VERSION = 3  # the first version that reads the camera's up
+NUM_FEATURES[4] = NUM_FEATURES[2] + 3
+GRAVITY_VERSION = 3  # the version that reads the camera's up
+POSITION_VERSION = 4  # the version that sees the root's place in the image and the body's size per frame
 DEFAULT_VERSION = 2
 # Velocity is tiny in normalised units; scale it to the size of the relative coordinates so
 # the raw features are of similar magnitude before standardisation.
 VELOCITY_SCALE = 10.0
+# The root's place off the virtual camera's axis and the per-frame size change are about 0.1 in
+# normalised units and in log ratio; scaled to about 1, as the velocity is.
+POSITION_SCALE = 10.0
 
 
 def fill_missing_root(root: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
@@ -46,19 +57,25 @@ def fill_missing_root(root: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
     return filled * valid.any(dim=1)[:, None, None]
 
 
-def body_scale(rel: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-    """Per-clip 2D body scale `(B,)`: median over frames of the RMS distance of the present
-    joints from the root. rel `(B, T, 16, 2)` (zero where missing), valid `(B, T, 16)`."""
+def frame_scales(rel: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """Per-frame 2D body scale `(B, T)`: the RMS distance of the present joints from the root;
+    NaN where fewer than 4 joints are present. rel `(B, T, 16, 2)` (zero where missing), valid
+    `(B, T, 16)`."""
     count = valid.sum(dim=2)
     rms = torch.sqrt((rel**2).sum(dim=(2, 3)) / count.clamp_min(1))
-    rms = torch.where(count >= 4, rms, torch.full_like(rms, float("nan")))  # too few joints to tell
-    scale = torch.nanmedian(rms, dim=1).values
+    return torch.where(count >= 4, rms, torch.full_like(rms, float("nan")))  # too few joints to tell
+
+
+def body_scale(rel: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """Per-clip 2D body scale `(B,)`: median over frames of `frame_scales`. rel `(B, T, 16, 2)`
+    (zero where missing), valid `(B, T, 16)`."""
+    scale = torch.nanmedian(frame_scales(rel, valid), dim=1).values
     return torch.where(torch.isfinite(scale) & (scale > 1e-6), scale, torch.ones_like(scale))
 
 
 def reads_gravity(version: int) -> bool:
     """Whether features of `version` include the camera's up (and so need one)."""
-    return version >= GRAVITY_VERSION
+    return version == GRAVITY_VERSION
 
 
 def make_features(uv: torch.Tensor, confidence: torch.Tensor, version: int = DEFAULT_VERSION,
@@ -77,6 +94,10 @@ def make_features(uv: torch.Tensor, confidence: torch.Tensor, version: int = DEF
         scale = body_scale(rel, valid[:, :, 1:])[:, None, None]
         parts = [parts[0] / scale, velocity / scale, torch.log(scale).expand(B, T, 1)]
     parts.append(confidence)
+    if version == POSITION_VERSION:
+        each = frame_scales(rel, valid[:, :, 1:])  # (B, T); NaN where the body is not seen
+        ratio = torch.where(torch.isfinite(each), each / scale[:, :, 0], torch.ones_like(each))
+        parts += [root * POSITION_SCALE, torch.log(ratio.clamp_min(1e-6))[..., None] * POSITION_SCALE]
     if reads_gravity(version):
         if up is None:
             raise ValueError(f"features of version {version} need the camera's up")

@@ -18,7 +18,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from .network import FeatureNorm, conv_block
+from .network import FeatureNorm, conv_block, with_zero_inputs
 from .preprocess import DEFAULT_VERSION, NUM_FEATURES, feature_missing_mask, make_features
 
 
@@ -87,3 +87,15 @@ def load_view_net(path: Path, kind: str, cls: type[ViewNet], what: str) -> ViewN
     net = cls(ViewNetConfig.from_dict(obj["config"]))
     net.load_state_dict(obj["model"])
     return net.eval()
+
+
+def with_appended_inputs(state: dict, old_version: int, new_version: int) -> dict:
+    """A view network's state dict of feature version `old_version` made to fit `new_version`,
+    whose features are the old ones with more appended (2 -> 4: the root's place and the body's
+    size per frame, `preprocess.make_features`): the first layer's weights for the new features
+    are zero and their standardisation is the identity, so the network computes exactly what it
+    did until training teaches it to use them (as `network.with_appended_features` for MotioNet)."""
+    if (old_version, new_version) != (2, 4):
+        raise ValueError(f"cannot grow a view network's features {old_version} -> {new_version}")
+    return with_zero_inputs(state, ("body.0.0.weight",), NUM_FEATURES[old_version],
+                            NUM_FEATURES[new_version] - NUM_FEATURES[old_version])

@@ -29,7 +29,7 @@ from .gravity import GravityNet, angle_deg, load_gravity, pool, save_gravity
 from .library import MotionLibrary, build_library
 from .preprocess import feature_missing_mask, make_features
 from .sampler import Batch, Sampler, SamplerConfig
-from .view_net import ViewNet, ViewNetConfig
+from .view_net import ViewNet, ViewNetConfig, with_appended_inputs
 
 
 @dataclass(frozen=True)
@@ -183,7 +183,9 @@ def train(library: MotionLibrary, out: Path, config: ViewTrainConfig = ViewTrain
           val_library: MotionLibrary | None = None, log=print, init_from: Path | None = None,
           task: ViewTask = TASKS["gravity"]) -> ViewNet:
     """Train (or `resume`) the view network of `task`; checkpoints in `out`. Returns the trained
-    net. init_from: start from these weights of the task (fine-tune; fresh optimiser and schedule)."""
+    net. init_from: start from these weights of the task (fine-tune; fresh optimiser and schedule);
+    weights of an older feature version are grown to `net_config.features` first
+    (`view_net.with_appended_inputs`)."""
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(config.seed)
     hold = task.hold_probability if config.hold_probability is None else config.hold_probability
@@ -203,7 +205,11 @@ def train(library: MotionLibrary, out: Path, config: ViewTrainConfig = ViewTrain
         step, elapsed = int(state["step"]), float(state["elapsed"])
         log(f"resumed at step {step} ({elapsed / 60:.1f} min)")
     elif init_from is not None:
-        net.load_state_dict(task.load(init_from).state_dict())
+        start = task.load(init_from)
+        state = start.state_dict()
+        if start.config.features != net_config.features:  # new features appended, their weights zero
+            state = with_appended_inputs(state, start.config.features, net_config.features)
+        net.load_state_dict(state)
         log(f"starting from {init_from}")
     else:
         fit_feature_statistics(net, sampler)
@@ -263,6 +269,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--channels", type=int, default=ViewNetConfig.channels)
     ap.add_argument("--dilations", default=",".join(str(d) for d in ViewNetConfig.dilations),
                     help="dilations of the k=3 blocks, e.g. 1,2,4,8 (receptive field 1 + 2 x their sum)")
+    ap.add_argument("--features", type=int, default=ViewNetConfig.features, choices=(2, 4),
+                    help="preprocessing version (model.preprocess): 2, or 4 to also see the root's place in the "
+                         "image and the body's size per frame")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--resume", action="store_true")
@@ -291,7 +300,8 @@ def main(argv: list[str] | None = None) -> None:
     task = TASKS[a.task]
     cfg = ViewTrainConfig(steps=a.steps, batch_size=a.batch_size, lr=a.lr, minutes=a.minutes, seed=a.seed,
                           hold_probability=a.hold_probability, upper_body_swap=a.upper_body_swap, tempo=tempo)
-    train(lib, Path(a.out), cfg, ViewNetConfig(channels=a.channels, dilations=tuple(int(d) for d in a.dilations.split(","))),
+    train(lib, Path(a.out), cfg, ViewNetConfig(channels=a.channels, dilations=tuple(int(d) for d in a.dilations.split(",")),
+                                               features=a.features),
           resume=a.resume, val_library=val,
           log=lambda s: print(s, flush=True), init_from=Path(a.init_from) if a.init_from else None,
           task=task)
