@@ -24,6 +24,11 @@ Metrics (frame-weighted over clips unless said otherwise):
   contact_precision / contact_recall: both feet pooled, to tell false alarms from misses;
 - floor_error_mm: mean |predicted - true| ankle height above the floor over the frames where
   the mocap foot is in contact (a floating or sinking foot scores its height);
+- sunk_share, sunk_mm: over every frame and both feet, the share of ankles more than
+  `SUNK_LIMIT_M` (2 cm) below the output's own standing ankle height (its floor, scaled to the true
+  stature), and the mean depth below it in mm (0 above it): "nothing sinks", read from the output
+  alone, in frames with and without contact; the mocap's own figures, against the truth's
+  standing height, are sunk_share_truth and sunk_truth_mm;
 - foot_slide_mm: mean ankle displacement (3-D, mm per frame at `MODEL_FPS`) between consecutive
   frames where the mocap foot is in contact in both, the prediction scaled to the true stature:
   how far a planted foot skates in the output (GVHMR's "foot sliding", on ankles). The mocap's
@@ -59,6 +64,7 @@ _FEET = list(S.FEET)
 # the range MotioNet's default training cameras cover, and higher mounts.
 PITCH_BANDS = ((-90.0, 0.0), (0.0, 30.0), (30.0, 90.0))
 IMAGE_SIZE = (1920, 1080)  # the evaluation camera's frame; focal = its diagonal (the default)
+SUNK_LIMIT_M = 0.02  # an ankle this far below its standing height counts as sunk (the labels' contact height)
 
 
 @dataclass(frozen=True)
@@ -78,6 +84,10 @@ class WorldMetrics:
     contact_precision: float  # both feet; NaN when the output claims no contact
     contact_recall: float  # both feet; NaN when the labels have none
     floor_error_mm: float
+    sunk_share: float
+    sunk_mm: float
+    sunk_share_truth: float
+    sunk_truth_mm: float
     foot_slide_mm: float
     foot_slide_truth_mm: float
     root_error_mm: float
@@ -313,6 +323,9 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
     # the height rescale) and compared where the mocap foot is down.
     ratio = S.stature(true_bones) / S.stature(motion.bones)
     floor_err = np.abs(pred[:, _FEET, 1] * ratio - true_world[:, _FEET, 1])[truth] * 1000.0
+    standing_y = S.ANKLE_HEIGHT_FRACTION * S.stature(true_bones)  # both ankles' standing height, true stature
+    sunk = np.maximum(standing_y - pred[:, _FEET, 1] * ratio, 0.0)  # (T, 2) metres below the output's floor
+    sunk_truth = np.maximum(standing_y - true_world[:, _FEET, 1], 0.0)
     slide = contact_slides(pred[:, _FEET] * ratio, truth) * 1000.0
     slide_truth = contact_slides(true_world[:, _FEET], truth) * 1000.0
     root_pred, root_true = pred[:, 0] * ratio, true_world[:, 0]
@@ -322,7 +335,7 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
     return {
         "gravity_mpjpe": g_err, "lean": lean, "lean_from_vertical": from_vertical, "pmpjpe": p_err,
         "up": up_err, "pitch": pitch_err, "roll": roll_err, "said": said, "truth": truth,
-        "floor": floor_err, "slide": slide, "slide_truth": slide_truth, "root": root_err,
+        "floor": floor_err, "sunk": sunk.ravel(), "sunk_truth": sunk_truth.ravel(), "slide": slide, "slide_truth": slide_truth, "root": root_err,
         "root_accel": root_accel, "method": align.ground_method, "camera_pitch": float(tp),
         "feet_y": pred[:, _FEET, 1] * ratio, "true_feet_y": true_world[:, _FEET, 1],
         "network": getattr(predictor, "last_network", ""),
@@ -354,6 +367,9 @@ def combine(parts: list[dict]) -> WorldMetrics:
         contact_precision=_share(said & truth, said),
         contact_recall=_share(said & truth, truth),
         floor_error_mm=float(floor.mean()) if floor.size else float("nan"),
+        sunk_share=float(np.mean(cat("sunk") > SUNK_LIMIT_M)), sunk_mm=1000.0 * float(cat("sunk").mean()),
+        sunk_share_truth=float(np.mean(cat("sunk_truth") > SUNK_LIMIT_M)),
+        sunk_truth_mm=1000.0 * float(cat("sunk_truth").mean()),
         foot_slide_mm=_mean(cat("slide")),
         foot_slide_truth_mm=_mean(cat("slide_truth")),
         root_error_mm=_mean(cat("root")),
@@ -391,7 +407,8 @@ def clip_summary(name: str, part: dict) -> dict:
             "camera_pitch_deg": float(part["camera_pitch"]),
             "gravity_mpjpe_mm": mean(part["gravity_mpjpe"]), "up_error_deg": float(part["up"]),
             "pitch_error_deg": float(part["pitch"]), "roll_error_deg": float(part["roll"]),
-            "floor_error_mm": mean(part["floor"]), "foot_slide_mm": mean(part["slide"]),
+            "floor_error_mm": mean(part["floor"]), "sunk_mm": 1000.0 * mean(part["sunk"]),
+            "foot_slide_mm": mean(part["slide"]),
             "root_error_mm": mean(part["root"]), "up_from": part["method"],
             "contact_f1_right": f1(part["said"][:, 0], part["truth"][:, 0]),
             "contact_f1_left": f1(part["said"][:, 1], part["truth"][:, 1]),

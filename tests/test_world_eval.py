@@ -120,6 +120,11 @@ def test_the_truth_scores_zero(wide_batch):
     assert m.contact_f1_right == 1.0 and m.contact_f1_left == 1.0
     assert m.contact_precision == 1.0 and m.contact_recall == 1.0
     assert m.floor_error_mm < 5.0
+    # the output's feet sink where the truth's do (the synthetic walker's crude gait puts its
+    # ankles below their standing height in a quarter of its stance frames and more of its
+    # swing), no more: its floor is placed within 5 mm
+    assert m.sunk_share_truth > 0.1 and abs(m.sunk_share - m.sunk_share_truth) < 0.05
+    assert abs(m.sunk_mm - m.sunk_truth_mm) < 5.0
     assert sum(m.up_from.values()) == 1
     # Left where to_world put it, the path through the room and its jitter are the truth's, and
     # a planted foot skates exactly as much as the mocap's does (the synthetic walker's do).
@@ -192,6 +197,7 @@ def test_evaluate_world_hands_one_summary_per_clip_in_order(monkeypatch):
                 "pmpjpe": np.full(n, 40.0),
                 "up": 3.0, "pitch": 1.0, "roll": 2.0, "said": np.ones((n, 2), bool),
                 "truth": np.ones((n, 2), bool), "floor": np.full(2 * n, 10.0), "slide": np.full(2 * n, 1.0),
+                "sunk": np.zeros(2 * n), "sunk_truth": np.zeros(2 * n),
                 "slide_truth": np.full(2 * n, 0.5), "root": np.full(n, 30.0), "root_accel": np.full(n, 2.0),
                 "method": "gravity", "camera_pitch": next(pitches)}
 
@@ -221,8 +227,12 @@ def test_contact_precision_and_recall_by_hand():
             "pmpjpe": np.zeros(4), "up": 0.0,
             "pitch": 0.0, "roll": 0.0, "said": said, "truth": truth, "floor": np.zeros(3), "method": "gravity",
             "camera_pitch": 0.0, "slide": np.zeros(0), "slide_truth": np.zeros(0), "root": np.zeros(4),
-            "root_accel": np.zeros(2)}
+            "root_accel": np.zeros(2), "sunk": np.array([0.0, 0.03, 0.01, 0.05, 0.0, 0.021, 0.0, 0.0]),
+            "sunk_truth": np.array([0.0, 0.0, 0.025, 0.0, 0.0, 0.0, 0.0, 0.0])}
     m = combine([part])
+    # three of eight ankle-frames more than 2 cm down; mean depth (0.03 + 0.01 + 0.05 + 0.021) / 8 m
+    assert m.sunk_share == pytest.approx(3 / 8) and m.sunk_mm == pytest.approx(1000 * 0.111 / 8)
+    assert m.sunk_share_truth == pytest.approx(1 / 8) and m.sunk_truth_mm == pytest.approx(1000 * 0.025 / 8)
     assert m.contact_precision == pytest.approx(2 / 3) and m.contact_recall == pytest.approx(2 / 3)
     assert m.contact_f1_right == pytest.approx(0.5) and m.contact_f1_left == pytest.approx(1.0)
     assert np.isnan(m.foot_slide_mm)  # no two consecutive contact frames to slide between

@@ -51,6 +51,8 @@ WORLD_ROWS = (
     ("foot contact F1 right / left", ("contact_f1_right", "contact_f1_left"), "{:.3f}"),
     ("  contact precision / recall", ("contact_precision", "contact_recall"), "{:.3f}"),
     ("floor error in contact (mm)", "floor_error_mm", "{:.1f}"),
+    ("feet > 2 cm below the floor (share)", "sunk_share", "{:.3f}"),
+    ("  mocap's own (share)", "sunk_share_truth", "{:.3f}"),
     ("foot skating in contact (mm/frame)", "foot_slide_mm", "{:.1f}"),
     ("  mocap's own (mm/frame)", "foot_slide_truth_mm", "{:.1f}"),
     ("root path error (mm)", "root_error_mm", "{:.0f}"),
