@@ -69,7 +69,13 @@ def frame_scales(rel: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
 def body_scale(rel: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
     """Per-clip 2D body scale `(B,)`: median over frames of `frame_scales`. rel `(B, T, 16, 2)`
     (zero where missing), valid `(B, T, 16)`."""
-    scale = torch.nanmedian(frame_scales(rel, valid), dim=1).values
+    return clip_scale(frame_scales(rel, valid))
+
+
+def clip_scale(scales: torch.Tensor) -> torch.Tensor:
+    """`(B,)` the median over frames of per-frame scales `(B, T)` (`frame_scales`, NaN ignored);
+    1 for a clip with none."""
+    scale = torch.nanmedian(scales, dim=1).values
     return torch.where(torch.isfinite(scale) & (scale > 1e-6), scale, torch.ones_like(scale))
 
 
@@ -91,11 +97,11 @@ def make_features(uv: torch.Tensor, confidence: torch.Tensor, version: int = DEF
     B, T = uv.shape[:2]
     parts = [rel.reshape(B, T, -1), velocity]
     if version >= 2:
-        scale = body_scale(rel, valid[:, :, 1:])[:, None, None]
+        each = frame_scales(rel, valid[:, :, 1:])  # (B, T); NaN where the body is not seen
+        scale = clip_scale(each)[:, None, None]
         parts = [parts[0] / scale, velocity / scale, torch.log(scale).expand(B, T, 1)]
     parts.append(confidence)
     if version == POSITION_VERSION:
-        each = frame_scales(rel, valid[:, :, 1:])  # (B, T); NaN where the body is not seen
         ratio = torch.where(torch.isfinite(each), each / scale[:, :, 0], torch.ones_like(each))
         parts += [root * POSITION_SCALE, torch.log(ratio.clamp_min(1e-6))[..., None] * POSITION_SCALE]
     if reads_gravity(version):

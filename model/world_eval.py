@@ -323,7 +323,7 @@ def clip_world_metrics(batch: Batch, predictor, foot_ik: bool = True, oracle_gra
     # the height rescale) and compared where the mocap foot is down.
     ratio = S.stature(true_bones) / S.stature(motion.bones)
     floor_err = np.abs(pred[:, _FEET, 1] * ratio - true_world[:, _FEET, 1])[truth] * 1000.0
-    standing_y = S.ANKLE_HEIGHT_FRACTION * S.stature(true_bones)  # both ankles' standing height, true stature
+    standing_y = W.standing_ankle_height(true_bones)  # both ankles' standing height, true stature
     sunk = np.maximum(standing_y - pred[:, _FEET, 1] * ratio, 0.0)  # (T, 2) metres below the output's floor
     sunk_truth = np.maximum(standing_y - true_world[:, _FEET, 1], 0.0)
     slide = contact_slides(pred[:, _FEET] * ratio, truth) * 1000.0

@@ -33,6 +33,7 @@ from scipy.ndimage import percentile_filter
 
 from .. import skeleton as S
 from ..motion import Motion
+from .foot_ik import contact_runs
 from .world import standing_ankle_height
 
 # A level is another floor when it lies at least this share of the stature from the floor (see
@@ -66,12 +67,6 @@ class FloorLevels:
         return FloorLevels(np.zeros(frames))
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """(start, end) of the runs of True in a 1-D bool array, end exclusive."""
-    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist(), strict=True))
-
-
 def find_floor_levels(motion: Motion, floor_y: float = 0.0,
                       min_step_share: float = MIN_STEP_STATURE_SHARE,
                       min_seconds: float = MIN_SECONDS) -> FloorLevels:
@@ -88,7 +83,7 @@ def find_floor_levels(motion: Motion, floor_y: float = 0.0,
     min_frames = max(int(round(min_seconds * motion.fps)), 1)
     heights = np.zeros(T)
     levels = []
-    for start, end in _runs(np.abs(support) > step):
+    for start, end in zip(*(runs.tolist() for runs in contact_runs(np.abs(support) > step)), strict=True):
         if end - start < min_frames:
             continue
         height = float(np.median(support[start:end]))
