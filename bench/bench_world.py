@@ -41,13 +41,19 @@ Variants (all with the shipped MotioNet weights and the 2D fit):
   the floor (`foot_ik(keep_raised_m=0.1)`);
 - any variant with "+floorlevels" in its name: the feet held at another level where they stand
   there steadily (`postprocess.floor_levels`, `--floor-levels`) instead of one floor per clip;
+- any variant with "+smoothN" in its name: the model inputs smoothed in time over N frames before
+  any network or the 2D fit reads them (`Predictor.keypoint_window`, `model.keypoint_smoothing`);
 - any variant with "net-contacts" in its name: the contact network (`model.contact_net`,
   `--contacts`) in place of E_Q's contact head, e.g. gravity+net-contacts+contacts.
 
     python bench/bench_world.py --val ../shared/data/mocap/val --cache cache/mocap \\
         [--gravity weights/gravity_default.pt] [--contacts RUN/contacts.pt] [--high-view W|none] [--subjects S ...]
-        [--contact-thresholds 0.5,0.3] [--every N] [--max-clips N] [--noisy] [--per-clip] \
+        [--contact-thresholds 0.5,0.3] [--every N] [--max-clips N] [--noisy [--jitter X]] [--per-clip] \
         [--focal-scale R[,R2]] [--off-centre U,V] --json bench/results/world.json
+
+`--jitter X` shakes the noisy 2D from frame to frame as a real detector does
+(`model.detector_jitter`, fitted by `bench/fit_detector_jitter.py`), X times the measured level:
+the paper's noise alone is 2-3 times quieter than the real keypoints (bench/RESULTS.md 42).
 
 Runs that differ only in `--seed` are summarised over the draws by `bench/world_draws.py` (one draw of
 57 cameras can hinge on one clip, bench/RESULTS.md 34).
@@ -70,6 +76,7 @@ import common  # noqa: E402  (puts the repository on sys.path)
 from common import _cpu_model as cpu_name  # noqa: E402
 from model import camera as C  # noqa: E402
 from model.contact_net import load_contacts  # noqa: E402
+from model.detector_jitter import load_jitter  # noqa: E402
 from model.gravity import load_gravity  # noqa: E402
 from model.inference import load_predictor  # noqa: E402
 from model.keypoint_definition import TorsoOffsets  # noqa: E402
@@ -111,6 +118,9 @@ def main() -> None:
                          "default: the weights' own")
     ap.add_argument("--every", type=int, default=1, help="take every N-th clip (a spread subset)")
     ap.add_argument("--noisy", action="store_true", help="simulated detector noise instead of clean 2D")
+    ap.add_argument("--jitter", type=float, default=0.0, metavar="X",
+                    help="with --noisy, also a real detector's frame-to-frame jitter (model/detector_jitter.json) "
+                         "X times as strong (1: as measured)")
     ap.add_argument("--variants", default="before,gravity,gravity+contacts,oracle")
     ap.add_argument("--per-clip", action="store_true", help="also each clip's numbers in the JSON")
     ap.add_argument("--fit", default="", metavar="FIELD=VALUE,...",
@@ -142,6 +152,10 @@ def main() -> None:
     results = {"cpu": cpu_name(), "clips": len(lib.clips), "frames": lib.num_frames, "clean": not a.noisy, "seed": a.seed, "fit": a.fit,
                "gravity_weights": a.gravity, "contact_weights": a.contacts, "high_view_weights": a.high_view,
                "torso_offsets": a.torso_offsets, "focal_scale": list(cameras.focal_scale), "off_centre": list(cameras.off_centre), "variants": {}}
+    jitter = load_jitter().scaled(a.jitter) if a.jitter else None
+    if jitter is not None and not a.noisy:
+        ap.error("--jitter adds to the simulated detector noise: give --noisy too")
+    results["jitter"] = a.jitter
     thresholds = [float(t) for t in a.contact_thresholds.split(",")] if a.contact_thresholds else [None]
     runs = [(v, t) for v in a.variants.split(",") for t in thresholds]
     for variant, threshold in runs:
@@ -172,6 +186,8 @@ def main() -> None:
         if "+rule@" in variant:  # +rule@SPEED:ABOVE_MM: other still_and_down limits
             speed, above = (float(x) for x in variant.split("+rule@")[1].split("+")[0].split(":"))
             PC.still_and_down = functools.partial(rule, speed_tol=speed, above_tol=above / 1000.0)
+        if "+smooth" in variant:  # +smoothN: the model inputs smoothed over N frames (keypoint_smoothing)
+            pred.keypoint_window = int(variant.split("+smooth")[1].split("+")[0])
         if "+level0" in variant:
             pred.level_roll_keep_deg = 0.0  # every degree of the estimate's roll taken out
         t0 = time.perf_counter()
@@ -184,7 +200,7 @@ def main() -> None:
                            per_clip=clips, given_tilt=variant == "given",
                            scene=variant.removesuffix("-planted") if variant.startswith("edges") else "",
                            torso_offsets=TorsoOffsets.parse(a.torso_offsets) if a.torso_offsets else None,
-                           floor_levels="+floorlevels" in variant)
+                           floor_levels="+floorlevels" in variant, jitter=jitter)
         PC.still_in_view, PC.still_and_down = view_rule, rule  # this variant's limits end with it
         results["variants"][name] = {**m.to_dict(), "seconds": round(time.perf_counter() - t0, 1)}
         print(name, json.dumps(results["variants"][name]), flush=True)

@@ -10,6 +10,7 @@ import numpy as np
 import torch
 
 from . import camera as C
+from . import detector_jitter as DJ
 from . import detector_noise as DN
 from . import kinematics as K
 from . import quaternion as Q
@@ -65,6 +66,11 @@ class SamplerConfig:
     # done faster or slower, as another performer would do it. None draws no random number,
     # keeping older streams.
     tempo: tuple[float, float] | None = None
+    # White frame-to-frame jitter added to the noisy (not the clean) samples on top of the
+    # paper's displacement, at a real detector's measured level (`detector_jitter`, issue #18).
+    # Drawn from a generator of its own, so a run with it sees the same cameras and poses as one
+    # without it; None keeps older streams.
+    jitter: DJ.DetectorJitter | None = None
 
 
 def retimed(rotations: np.ndarray, root: np.ndarray, contacts: np.ndarray, frames: int):
@@ -145,17 +151,21 @@ class Sampler:
         self.noise = noise if noise is not None else DN.load_default()
         self.bank = library.skeleton_bank()
         self.rng = np.random.default_rng(seed)
+        self.jitter_rng = np.random.default_rng([seed, 1])  # only `SamplerConfig.jitter` draws from it
         self.generator = torch.Generator().manual_seed(seed)
         self.lengths = np.array([c.num_frames for c in library.clips])
         self.last_frames = 0
 
     # -- state, so that --resume continues the exact sample stream
     def state_dict(self) -> dict:
-        return {"numpy": self.rng.bit_generator.state, "torch": self.generator.get_state()}
+        return {"numpy": self.rng.bit_generator.state, "torch": self.generator.get_state(),
+                "jitter": self.jitter_rng.bit_generator.state}
 
     def load_state_dict(self, state: dict) -> None:
         self.rng.bit_generator.state = state["numpy"]
         self.generator.set_state(state["torch"])
+        if "jitter" in state:  # states saved before the jitter existed have none
+            self.jitter_rng.bit_generator.state = state["jitter"]
 
     def _pick(self, frames: int, pool: np.ndarray | None = None) -> tuple[LibraryClip, int]:
         """A clip of at least `frames` frames (among `pool`, a boolean mask over the clips, if
@@ -325,5 +335,9 @@ class Sampler:
         px_to_norm = (CROP_MARGIN * height / CROP_PIXELS).numpy()[:, None, None, None]
         noisy = uv + torch.tensor(disp * px_to_norm, dtype=torch.float32)
         conf_t = torch.tensor(conf, dtype=torch.float32)
+        if self.config.jitter is not None and not clean_mask.all():
+            shaken = DJ.add_jitter(noisy.numpy(), conf, self.config.jitter, self.jitter_rng)
+            noisy = torch.where(torch.tensor(~clean_mask)[:, None, None, None],
+                                torch.tensor(shaken, dtype=torch.float32), noisy)
         noisy = noisy * (conf_t > 0)[..., None]
         return noisy, conf_t

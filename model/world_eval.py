@@ -424,7 +424,7 @@ def evaluate_world(library: MotionLibrary, predictor, clean: bool = True, seed: 
                    progress: Callable[[int, int], None] | None = None,
                    per_clip: list[dict] | None = None, given_tilt: bool = False,
                    scene: str = "", torso_offsets: TorsoOffsets | None = None,
-                   floor_levels: bool = False) -> WorldMetrics:
+                   floor_levels: bool = False, jitter=None) -> WorldMetrics:
     """World-frame metrics of `predictor` over every clip of `library`, each seen by one seeded
     camera of `cameras` (the same cameras for every predictor and run). per_clip: a list that
     receives each clip's `clip_summary`, to see which clips carry the error. ik_options: keyword
@@ -432,8 +432,12 @@ def evaluate_world(library: MotionLibrary, predictor, clean: bool = True, seed: 
     (each clip's scene seeded by its index). torso_offsets: the 2D torso keypoints moved as a
     detector with that habit would place them (`with_torso_offsets`); the cameras stay the same.
     floor_levels: hold the feet at another level where they stand there steadily
-    (`postprocess.floor_levels`, `motionet video --floor-levels`)."""
-    cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0, camera=cameras)
+    (`postprocess.floor_levels`, `motionet video --floor-levels`). jitter: a
+    `detector_jitter.DetectorJitter` added to the noisy 2D (`clean=False`) on top of the
+    paper's noise, a real detector's frame-to-frame shake; the cameras and poses stay those of
+    the run without it."""
+    cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0, camera=cameras,
+                        jitter=jitter)
     sampler = Sampler(library, cfg, seed=seed)
     parts = []
     for i, clip in enumerate(library.clips):
