@@ -42,7 +42,9 @@ Variants (all with the shipped MotioNet weights and the 2D fit):
 - any variant with "+floorlevels" in its name: the feet held at another level where they stand
   there steadily (`postprocess.floor_levels`, `--floor-levels`) instead of one floor per clip;
 - any variant with "+smoothN" in its name: the model inputs smoothed in time over N frames before
-  any network or the 2D fit reads them (`Predictor.keypoint_window`, `model.keypoint_smoothing`);
+  any network or the 2D fit reads them (`Predictor.keypoint_window`, `model.keypoint_smoothing`;
+  "+smooth1": not at all), "+smoothN@P": only where they shake more than P per mille of body
+  height a frame (`Predictor.smooth_above`, 0: always);
 - any variant with "net-contacts" in its name: the contact network (`model.contact_net`,
   `--contacts`) in place of E_Q's contact head, e.g. gravity+net-contacts+contacts.
 
@@ -186,8 +188,11 @@ def main() -> None:
         if "+rule@" in variant:  # +rule@SPEED:ABOVE_MM: other still_and_down limits
             speed, above = (float(x) for x in variant.split("+rule@")[1].split("+")[0].split(":"))
             PC.still_and_down = functools.partial(rule, speed_tol=speed, above_tol=above / 1000.0)
-        if "+smooth" in variant:  # +smoothN: the model inputs smoothed over N frames (keypoint_smoothing)
-            pred.keypoint_window = int(variant.split("+smooth")[1].split("+")[0])
+        if "+smooth" in variant:  # +smoothN[@P]: over N frames, where they shake more than P per mille
+            window, _, above = variant.split("+smooth")[1].split("+")[0].partition("@")
+            pred.keypoint_window = int(window)
+            if above:
+                pred.smooth_above = float(above) / 1000.0
         if "+level0" in variant:
             pred.level_roll_keep_deg = 0.0  # every degree of the estimate's roll taken out
         t0 = time.perf_counter()

@@ -79,7 +79,8 @@ def body_height(xy: np.ndarray, confidence: np.ndarray) -> float:
 def second_difference_median(xy: np.ndarray, confidence: np.ndarray) -> np.ndarray:
     """`(17,)` median over frames of |x_t - (x_{t-1} + x_{t+1}) / 2| per joint, as a fraction of
     `body_height`, over the frames where the joint is seen in all three; NaN for a joint seen
-    in no such frame. xy `(T, 17, 2)` in any image units, confidence `(T, 17)`."""
+    in no such frame, and for every joint of a body with no height (all its joints on one
+    image row). xy `(T, 17, 2)` in any image units, confidence `(T, 17)`."""
     xy = np.asarray(xy, dtype=np.float64)
     confidence = np.asarray(confidence, dtype=np.float64)
     if xy.ndim != 3 or xy.shape[1:] != (S.NUM_JOINTS, 2) or confidence.shape != xy.shape[:2]:
@@ -87,10 +88,12 @@ def second_difference_median(xy: np.ndarray, confidence: np.ndarray) -> np.ndarr
     if xy.shape[0] < 3:
         raise ValueError("a second difference needs at least 3 frames")
     height = body_height(xy, confidence)
+    out = np.full(S.NUM_JOINTS, np.nan)
+    if not (np.isfinite(height) and height > 0):
+        return out
     seen = confidence > 0
     ok = seen[1:-1] & seen[:-2] & seen[2:]
     step = np.linalg.norm(xy[1:-1] - 0.5 * (xy[:-2] + xy[2:]), axis=-1)  # (T-2, 17)
-    out = np.full(S.NUM_JOINTS, np.nan)
     for j in range(S.NUM_JOINTS):
         if np.any(ok[:, j]):
             out[j] = np.median(step[ok[:, j], j]) / height

@@ -24,7 +24,7 @@ cameras.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Callable, Protocol
 
 import numpy as np
@@ -33,7 +33,9 @@ from scipy.stats import wasserstein_distance
 
 from . import kinematics as K
 from . import skeleton as S
+from .detector_jitter import DetectorJitter
 from .inference import Predictor
+from .keypoint_smoothing import smooth_if_shaky
 from .view_experts import HIGH_VIEW_NETWORK
 from .library import MotionLibrary
 from .sampler import Batch, Sampler, SamplerConfig
@@ -86,6 +88,12 @@ class EvaluationReport:
     # it ran, {"clean": n, "noisy": n}: the cameras here are the default training ones, so few.
     high_view_weights: str = ""
     high_view_clips: dict[str, int] = field(default_factory=dict)
+    # The real detector's jitter added to the noisy 2D ("" none; `DetectorJitter.source`), and
+    # the frames the predictor smoothed its inputs over (`Predictor.keypoint_window`, 0 off)
+    # where they shook more than `smooth_above` (a fraction of body height a frame).
+    noisy_jitter: str = ""
+    keypoint_window: int = 0
+    smooth_above: float = 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -140,6 +148,8 @@ def predict_clip(batch: Batch, predictor: "Predictor | PositionPredictor") -> Cl
     uv = batch.uv[0].numpy().astype(np.float64)
     conf = batch.confidence[0].numpy().astype(np.float64)
     if isinstance(predictor, Predictor):
+        # As `Predictor.predict` reads its inputs.
+        uv, _, _ = smooth_if_shaky(uv, conf, predictor.keypoint_window, predictor.smooth_above)
         bones, quats, depth, contacts = predictor.predict_normalised(uv, conf)
         full = K.expand_rotations(torch.tensor(quats)).numpy()
         return ClipPrediction(K.np_forward_kinematics(bones, full), bones, quats, depth, contacts)
@@ -265,10 +275,13 @@ def subsets(parts: list[dict], clip_frames: list[int]) -> dict[str, SubsetMetric
 
 
 def evaluate(library: MotionLibrary, predictor: "Predictor | PositionPredictor", seed: int = 2020,
-             progress: Callable[[int, int], None] | None = None, world: bool = False) -> EvaluationReport:
+             progress: Callable[[int, int], None] | None = None, world: bool = False,
+             jitter: DetectorJitter | None = None) -> EvaluationReport:
     """Evaluate `predictor` on every clip of `library`, clean and with simulated detector noise.
     The cameras (and the noise) are fixed by `seed`, so runs are comparable. world: also the
     world-frame metrics (`model.world_eval`, about as long again; MotioNet predictors only).
+    jitter: a real detector's frame-to-frame shake added to the noisy 2D (`detector_jitter`;
+    the cameras stay the same), for numbers nearer what real footage gives.
     A `PositionPredictor` gets the same position metrics; those it cannot have are NaN."""
     if world and not isinstance(predictor, Predictor):
         raise ValueError("world-frame metrics need a MotioNet Predictor (rotations, depth and contacts)")
@@ -280,7 +293,7 @@ def evaluate(library: MotionLibrary, predictor: "Predictor | PositionPredictor",
     done = 0
     high_view_clips = {"clean": 0, "noisy": 0}
     for clean in (True, False):
-        sampler = Sampler(library, cfg, seed=seed)  # same cameras for clean and noisy
+        sampler = Sampler(library, cfg if clean else replace(cfg, jitter=jitter), seed=seed)  # same cameras
         parts = []
         for clip in library.clips:
             parts.append(_clip_metrics(sampler.sample_clip(clip, clean=clean), predictor))
@@ -297,7 +310,7 @@ def evaluate(library: MotionLibrary, predictor: "Predictor | PositionPredictor",
     if world:
         for clean in (True, False):
             offset = done
-            worlds[clean] = evaluate_world(library, predictor, clean=clean, seed=seed,
+            worlds[clean] = evaluate_world(library, predictor, clean=clean, seed=seed, jitter=None if clean else jitter,
                                            progress=(lambda d, _t: progress(offset + d, total)) if progress else None)
             done += len(library.clips)
     return EvaluationReport(
@@ -309,5 +322,8 @@ def evaluate(library: MotionLibrary, predictor: "Predictor | PositionPredictor",
         subsets_clean=groups[True], subsets_noisy=groups[False],
         high_view_weights=getattr(getattr(predictor, "high_view", None), "source", ""),
         high_view_clips=high_view_clips,
+        noisy_jitter=jitter.source if jitter is not None else "",
+        keypoint_window=int(getattr(predictor, "keypoint_window", 0)),
+        smooth_above=float(getattr(predictor, "smooth_above", 0.0)),
     )
 

@@ -37,6 +37,7 @@ from .camera_tilt import CameraTilt
 from .gravity import (DEFAULT_GRAVITY_WEIGHTS, GravityEstimate, GravityNet, estimate_gravity, load_gravity,
                       with_known_tilt, with_scene_vertical)
 from .preprocess import mirror_up, with_mirror_image
+from .keypoint_smoothing import SMOOTH_ABOVE, WINDOW_FRAMES, smooth_if_shaky
 from .keypoints import Keypoints2D
 from .kinematics import expand_rotations
 from .library import MODEL_FPS
@@ -178,6 +179,14 @@ class Predictor:
         self.last_focal_px = float("nan")  # the focal length the latest clip was read with
         self.flip_average = flip_average
         self.refine = refine
+        # Frames (at MODEL_FPS) of the Savitzky-Golay filter the model inputs get before any
+        # network or the 2D fit reads them (`keypoint_smoothing`); 0 or 1: off.
+        self.keypoint_window = WINDOW_FRAMES
+        self.smooth_above = SMOOTH_ABOVE
+        # The latest clip's model inputs: how much they shook (None: not measurable) and
+        # whether they were smoothed (`keypoint_smoothing.smooth_if_shaky`).
+        self.last_keypoint_jitter: float | None = None
+        self.last_smoothed = False
         self.last_refinement: RefinedMotion | None = None  # what the latest clip's fit did
         self.source = source
         self.metadata = metadata or {}
@@ -339,10 +348,11 @@ class Predictor:
                 torch.cat(depth, dim=1).numpy().astype(np.float64),
                 torch.sigmoid(torch.cat(logits, dim=1)).numpy().astype(np.float64))
 
-    @staticmethod
-    def _model_inputs(kp: Keypoints2D, xy: np.ndarray, conf: np.ndarray, focal: float) -> tuple[np.ndarray, np.ndarray]:
+    def _model_inputs(self, kp: Keypoints2D, xy: np.ndarray, conf: np.ndarray, focal: float) -> tuple[np.ndarray, np.ndarray]:
         """Keypoints `xy (T, 17, 2)` pixels and confidences `conf (T, 17)` as the networks read
-        them: normalised with `focal`, at `MODEL_FPS`: uv `(T', 17, 2)`, confidence `(T', 17)`."""
+        them: normalised with `focal`, at `MODEL_FPS`, smoothed over `keypoint_window` frames
+        where they shake more than `smooth_above` (`last_keypoint_jitter`, `last_smoothed`):
+        uv `(T', 17, 2)`, confidence `(T', 17)`."""
         with np.errstate(over="ignore", invalid="ignore"):
             uv = C.pixels_to_normalised(xy, kp.image_size, focal)
         # A keypoint that far off-axis is no detection (and would overflow the float32 network).
@@ -363,6 +373,8 @@ class Predictor:
         present_m = resample_positions((conf > 0).astype(np.float64), kp.fps, MODEL_FPS) > 0.999
         conf_m = conf_m * present_m
         uv_m = uv_m * present_m[..., None]
+        uv_m, self.last_keypoint_jitter, self.last_smoothed = smooth_if_shaky(uv_m, conf_m, self.keypoint_window,
+                                                                              self.smooth_above)
         return uv_m, conf_m
 
     def predict(self, kp: Keypoints2D, focal_px: float | None = None, height_m: float = DEFAULT_HEIGHT_M,

@@ -207,6 +207,12 @@ class MotionReport:
     # The feet the contacts missed that sank through the floor and were lifted onto it after
     # foot IK (`postprocess.sunk_feet`); None in camera space or with --no-foot-ik.
     sunk_feet_report: SunkFeetReport | None = None
+    # How much the network's inputs shook (`Predictor.last_keypoint_jitter`: `clip_jitter` at
+    # the model's 30 fps, a fraction of the body's image height a frame; None where it cannot be
+    # measured), and the frames they were smoothed over against it (0: not smoothed, being as
+    # steady as the training 2D, or --no-smooth-keypoints).
+    keypoint_jitter: float | None = None
+    keypoint_window: int = 0
 
     @property
     def focal(self) -> tuple[float, str]:
@@ -243,7 +249,9 @@ class MotionReport:
         on it (`--person all`: someone on a box); "floor_levels", [start_s, end_s, height_m] for
         each stretch where the feet stood at another level, where there are any;
         "feet_lifted", the frames per foot [right, left] lifted back onto the floor after foot IK
-        and the deepest sink in mm (`postprocess.sunk_feet`), where any was; and
+        and the deepest sink in mm (`postprocess.sunk_feet`), where any was; "keypoint_jitter",
+        how much the keypoints shook (a fraction of body height a frame) and the frames the inputs
+        were smoothed over, where it was measured; and
         "camera", what the video file names (make, model, lens, recorded focal_35mm), where it
         names anything."""
         notes: dict = {}
@@ -262,6 +270,9 @@ class MotionReport:
         sunk = self.sunk_feet_report
         if sunk is not None and sunk.lifted:
             notes["feet_lifted"] = {"frames": list(sunk.frames_lifted), "deepest_mm": round(sunk.deepest_mm, 1)}
+        if self.keypoint_jitter is not None:
+            notes["keypoint_jitter"] = {"median": round(float(self.keypoint_jitter), 5),
+                                        "smoothed_frames": int(self.keypoint_window)}
         camera = self.recorded_camera
         named = {} if camera is None else {k: v for k, v in (("make", camera.make), ("model", camera.model),
                                                                 ("lens", camera.lens_model),
@@ -414,7 +425,10 @@ def estimate_motions(
         lifted.append(_Lifted(motion, rescaled, focal_px, focal_from, _reprojection(predictor),
                               getattr(predictor, "last_network", ""), getattr(predictor, "last_scene_vertical", None),
                               scene_focal, getattr(predictor, "last_lens", None), getattr(predictor, "last_gravity", None),
-                              _depth_mirror_s(predictor), time.perf_counter() - t0))
+                              _depth_mirror_s(predictor), time.perf_counter() - t0,
+                              getattr(predictor, "last_keypoint_jitter", None),
+                              int(getattr(predictor, "keypoint_window", 0)) if getattr(predictor, "last_smoothed", False)
+                              else 0))
 
     from model.postprocess import world
 
@@ -458,6 +472,8 @@ def estimate_motions(
             contact_report=contact_report,
             planted_report=feet.planted_report,
             sunk_feet_report=feet.sunk_report,
+            keypoint_jitter=one.keypoint_jitter,
+            keypoint_window=one.keypoint_window,
             reprojection=one.reprojection,
             network=one.network,
             scene_vertical=one.scene_vertical,
@@ -497,6 +513,8 @@ class _Lifted:
     gravity: GravityEstimate | None
     depth_mirror_s: tuple[tuple[float, float], ...]
     seconds: float
+    keypoint_jitter: float | None = None  # `Predictor.last_keypoint_jitter`
+    keypoint_window: int = 0  # frames the inputs were smoothed over, 0: not smoothed
 
 
 def _levels_s(levels, fps: float) -> tuple[tuple[float, float, float], ...]:

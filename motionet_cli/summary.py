@@ -113,6 +113,25 @@ def _root(result: PipelineResult) -> str:
     return f"{where}; in the camera frame (--camera-space)"
 
 
+def _jitter_note(jitter: float, window: int) -> str:
+    """The keypoint-jitter row: the clip's shake (`detector_jitter.clip_jitter`) beside the
+    training 2D's and the real clips', and whether the inputs were smoothed against it."""
+    from model.detector_jitter import REAL_JITTER, TRAINING_JITTER
+    from model.keypoint_smoothing import SMOOTH_ABOVE
+
+    text = (f"{1000 * jitter:.1f}‰ of body height a frame (training 2D {1000 * TRAINING_JITTER:.1f}‰, "
+            f"real detectors on the shared clips {1000 * REAL_JITTER[0]:.1f}–{1000 * REAL_JITTER[1]:.1f}‰)")
+    if window > 1:
+        text += f"; smoothed over {window} frames before the network"
+    elif jitter <= SMOOTH_ABOVE:
+        text += "; steady enough, not smoothed"
+    else:
+        text += "; not smoothed (--no-smooth-keypoints)"
+    if jitter > 2 * REAL_JITTER[1]:
+        text += " [yellow](very shaky keypoints: the motion will shake too)[/]"
+    return text
+
+
 def _edit_rows(result: PipelineResult) -> list[tuple[str, str]]:
     """The export options applied and, when they change it, the frames every output holds."""
     edits = result.edit_report
@@ -207,6 +226,9 @@ def summary_rows(result: PipelineResult) -> list[tuple[str, str]]:
                 else "--floor-levels holds contacts there on it")
         rows.append(("floor levels", f"{spans}: the feet stood at another level there (stepped or jumped down "
                                      f"or up); {held}"))
+    jitter = getattr(r, "keypoint_jitter", None)
+    if jitter is not None:
+        rows.append(("keypoint jitter", _jitter_note(jitter, int(getattr(r, "keypoint_window", 0)))))
     if r.reprojection is not None:
         before, after = (100.0 * x for x in r.reprojection)
         rows.append(("2D fit", f"reprojection {before:.1f}% → {after:.1f}% of body size"))

@@ -132,5 +132,9 @@ def test_clip_jitter_is_the_median_over_joints():
     points[1::2, :9, 0] += 1.0
     assert DJ.clip_jitter(points) == pytest.approx(0.01)
     assert DJ.clip_jitter(points[:2]) is None
+    flat = points.copy()
+    flat[..., 1] = 5.0  # every joint on one image row: no height to measure against
+    assert np.all(np.isnan(DJ.second_difference_median(flat[..., :2], flat[..., 2])))
+    assert DJ.clip_jitter(flat) is None
     points[..., 2] = 0.0
     assert DJ.clip_jitter(points) is None

@@ -58,11 +58,21 @@ def test_predict_keeps_one_frame_per_input_frame_at_any_fps(predictor):
 
 
 def test_root_follows_the_2d_root(predictor):
+    """The root reprojects onto the 2D root the networks read: the keypoints' own with the
+    smoothing off, and their smoothed track by default (`Predictor.keypoint_window`)."""
+    from model.keypoint_smoothing import smooth_keypoints
+
     kp = _keypoints(T=60)
     motion = predictor.predict(kp, focal_px=700.0)
     uv = motion.root_positions[:, :2] / -motion.root_positions[:, 2:3]
     px = C.normalised_to_pixels(uv, kp.image_size, 700.0)
-    assert np.allclose(px, kp.xy[:, 0], atol=1e-3)
+    assert np.allclose(px, smooth_keypoints(kp.xy, kp.confidence, predictor.keypoint_window)[:, 0], atol=1e-3)
+    assert not np.allclose(px, kp.xy[:, 0], atol=0.1)  # the 2 px jitter is smoothed away
+    raw = I.Predictor(predictor.net, source="random-init", refine=None)
+    raw.keypoint_window = 0
+    motion = raw.predict(kp, focal_px=700.0)
+    uv = motion.root_positions[:, :2] / -motion.root_positions[:, 2:3]
+    assert np.allclose(C.normalised_to_pixels(uv, kp.image_size, 700.0), kp.xy[:, 0], atol=1e-3)
 
 
 def test_resample_quaternions_matches_scipy_slerp():

@@ -209,3 +209,30 @@ def test_evaluate_json_names_skipped_files_and_scores_each_clip(tmp_path, capsys
     assert "root path error (mm)" in out and "foot skating in contact (mm/frame)" in out
     table = out[out.index("P-MPJPE per clip"):]
     assert all(name in table for name in MIXED)
+
+
+def test_evaluate_with_a_real_detectors_jitter_and_without_smoothing(tmp_path, capsys):
+    """`--jitter 1` shakes the noisy column only (its P-MPJPE changes, the clean one does not)
+    and says so in the JSON; `--no-smooth-keypoints` reads the 2D as it is."""
+    from model.inference import DEFAULT_WEIGHTS
+
+    if not DEFAULT_WEIGHTS.exists():
+        pytest.skip("no shipped weights")
+    folder = _folder(tmp_path, frames=60)
+    args = ("evaluate", folder, "--json", "--threads", "1", "--no-refine", "--no-world")
+    code, out, err = run(capsys, *args)
+    assert code == 0, err
+    plain = json.loads(out)
+    assert plain["noisy_jitter"] == "" and plain["keypoint_window"] == 7
+    code, out, err = run(capsys, *args, "--jitter", "1")
+    assert code == 0, err
+    shaken = json.loads(out)
+    assert "detector_jitter.py" in shaken["noisy_jitter"]
+    assert shaken["clean"]["pmpjpe_mm"] == plain["clean"]["pmpjpe_mm"]
+    assert shaken["noisy"]["pmpjpe_mm"] != plain["noisy"]["pmpjpe_mm"]
+    code, out, err = run(capsys, *args, "--no-smooth-keypoints")
+    assert code == 0, err
+    raw = json.loads(out)
+    assert raw["keypoint_window"] == 0 and raw["clean"]["pmpjpe_mm"] != plain["clean"]["pmpjpe_mm"]
+    code, out, err = run(capsys, *args, "--jitter", "-1")
+    assert code == 2 and "--jitter" in err

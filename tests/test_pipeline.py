@@ -659,6 +659,30 @@ def test_summary_says_where_world_up_came_from():
     assert rows["scene edges"] == "not used: too few vertical edges"
 
 
+def test_summary_and_json_say_how_much_the_keypoints_shook():
+    """The `keypoint jitter` line (`detector_jitter.clip_jitter`): the clip's figure beside the
+    training 2D's and the real clips', whether the inputs were smoothed, a warning for a clip
+    that shakes twice as much as the shakier real one; and the JSON's copy."""
+    from dataclasses import replace
+
+    base = _result().report
+    assert "keypoint jitter" not in dict(summary_rows(_result()))  # not measured: no line
+    assert "keypoint_jitter" not in base.world_notes()
+    smoothed = replace(base, keypoint_jitter=0.0078, keypoint_window=7)
+    assert dict(summary_rows(_result(report=smoothed)))["keypoint jitter"] == (
+        "7.8‰ of body height a frame (training 2D 3.6‰, real detectors on the shared clips 6.3–8.8‰); "
+        "smoothed over 7 frames before the network")
+    assert smoothed.world_notes()["keypoint_jitter"] == {"median": 0.0078, "smoothed_frames": 7}
+    shaky = dict(summary_rows(_result(report=replace(base, keypoint_jitter=0.02, keypoint_window=0))))
+    assert shaky["keypoint jitter"].startswith("20.0‰ of body height a frame")
+    assert "; not smoothed (--no-smooth-keypoints)" in shaky["keypoint jitter"] and "very shaky" in shaky["keypoint jitter"]
+    # Only keypoints that do not shake at all are left unsmoothed by default (SMOOTH_ABOVE 0).
+    steady = dict(summary_rows(_result(report=replace(base, keypoint_jitter=0.0, keypoint_window=0))))
+    assert steady["keypoint jitter"].endswith("; steady enough, not smoothed")
+    off = dict(summary_rows(_result(report=replace(base, keypoint_jitter=0.003, keypoint_window=0))))
+    assert off["keypoint jitter"].endswith("; not smoothed (--no-smooth-keypoints)")
+
+
 def test_summary_labels_leave_an_80_column_terminal_to_the_values():
     """The label column is as wide as its longest label, so every label is short (where a value
     came from is said in the value): a summary with the optional rows printed at 80 columns (a

@@ -185,6 +185,16 @@ DepthMirrorOpt = Annotated[
         rich_help_panel=POST_PANEL,
     ),
 ]
+SmoothKeypointsOpt = Annotated[
+    bool,
+    typer.Option(
+        "--smooth-keypoints/--no-smooth-keypoints",
+        help="Smooth the 2D keypoints over 7 frames (0.23 s) before the network: real detectors shake "
+        "2-3x more than the networks were trained on, and the motion would shake with them (the summary's "
+        "'keypoint jitter' line says how much); --no-smooth-keypoints for keypoints that are already smooth.",
+        rich_help_panel=POST_PANEL,
+    ),
+]
 # The export edits (model.motion_edit), shared by `video` and `keypoints`. `keypoints` already
 # has --fps for the input's rate, so the output rate is --output-fps there; `video` takes both.
 InPlaceOpt = Annotated[
@@ -385,11 +395,13 @@ def run_jobs(
     refine: bool = True,
     high_view: str | None = None,
     depth_mirror: bool = True,
+    smooth_keypoints: bool = True,
 ) -> list[PipelineResult]:
     """Load the network once, run `run_one(job, predictor, reporter)` per job, print a summary
     after each. The model-load time is charged to the first job's timings. refine: fit the
     network's motion to the 2D keypoints (`model.refine`); high_view: --high-view;
-    depth_mirror: False for --no-depth-mirror (`model.depth_mirror` off)."""
+    depth_mirror: False for --no-depth-mirror (`model.depth_mirror` off); smooth_keypoints:
+    False for --no-smooth-keypoints (`Predictor.keypoint_window` 0)."""
     import dataclasses
     import time
 
@@ -403,6 +415,8 @@ def run_jobs(
     predictor = load_predictor(weights, refine=refine, high_view=high_view)
     if not depth_mirror:
         predictor.depth_mirror = None  # Predictor.depth_mirror: None keeps the first fit
+    if not smooth_keypoints:
+        predictor.keypoint_window = 0
     load_s = time.perf_counter() - t0
     results = []
     for i, job in enumerate(jobs):

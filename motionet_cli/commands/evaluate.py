@@ -11,7 +11,7 @@ import typer
 from model.library import SHARED_MOCAP
 
 from ..errors import CliError
-from . import (DebugOpt, HighViewOpt, JointMapOpt, QuietOpt, RefineOpt, StrictOpt, ThreadsOpt, WeightsOpt, check_high_view, check_input_file,
+from . import (DebugOpt, HighViewOpt, JointMapOpt, QuietOpt, RefineOpt, SmoothKeypointsOpt, StrictOpt, ThreadsOpt, WeightsOpt, check_high_view, check_input_file,
                check_joint_map, check_threads, effective_flags)
 
 EPILOG = """\
@@ -25,6 +25,9 @@ EPILOG = """\
 
   [green]motionet evaluate ~/mocap_test --joint-map mine.toml --per-clip[/]
       a rig that needs a joint map; every clip's P-MPJPE, worst first
+
+  [green]motionet evaluate ~/mocap_test --jitter 1[/]
+      the noisy column shaken as much as real detectors shake (2-3x the paper's noise)
 
 Clips are projected with fixed seeded cameras (--seed), so numbers are comparable across runs.
 Files that cannot be read or mapped are skipped and named (--strict refuses instead).
@@ -60,14 +63,14 @@ WORLD_ROWS = (
 )
 
 
-def _table(title: str, rows, clean, noisy):
+def _table(title: str, rows, clean, noisy, noisy_label: str = "detector noise"):
     """A rich table of `rows` (label, key or keys, format) for the clean and noisy metrics."""
     from rich.table import Table
 
     table = Table(title=title)
     table.add_column("metric")
     table.add_column("clean 2D", justify="right")
-    table.add_column("detector noise", justify="right")
+    table.add_column(noisy_label, justify="right")
     for label, key, fmt in rows:
         table.add_row(label, _cell(clean, key, fmt), _cell(noisy, key, fmt))
     return table
@@ -113,6 +116,7 @@ def register(app: typer.Typer) -> None:
         weights: WeightsOpt = None,
         high_view: HighViewOpt = None,
         refine: RefineOpt = True,
+        smooth_keypoints: SmoothKeypointsOpt = True,
         as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a table.")] = False,
         seed: Annotated[int, typer.Option(help="Seed of the fixed cameras and noise.")] = 2020,
         fps: Annotated[float | None, typer.Option(help="Frame rate of AMC files when no manifest.csv gives it.", show_default=False)] = None,
@@ -121,6 +125,7 @@ def register(app: typer.Typer) -> None:
         joint_map: JointMapOpt = None,
         strict: StrictOpt = False,
         per_clip: Annotated[bool, typer.Option("--per-clip", help="Also list every clip's P-MPJPE (worst first).")] = False,
+        jitter: Annotated[float, typer.Option("--jitter", metavar="X", min=0.0, help="Also shake the noisy 2D from frame to frame as a real detector does, X times the level measured on real footage (model/detector_jitter.json; 1: as measured, 0: the paper's noise only).")] = 0.0,
         threads: ThreadsOpt = None,
         quiet: QuietOpt = False,
         debug: DebugOpt = False,
@@ -129,6 +134,7 @@ def register(app: typer.Typer) -> None:
         import torch
         from rich.console import Console
 
+        from model.detector_jitter import load_jitter
         from model.evaluate import evaluate as run_evaluation
         from model.inference import load_predictor
         from model.library import build_library
@@ -147,6 +153,8 @@ def register(app: typer.Typer) -> None:
             dirs = [default]
         check_high_view(high_view)
         predictor = load_predictor(weights, refine=refine, high_view_weights=high_view)
+        if not smooth_keypoints:
+            predictor.keypoint_window = 0
         from model.mocap.rig_mapper import read_joint_map
 
         library = build_library(dirs, fps=fps, cache_dir=cache, strict=strict,
@@ -160,7 +168,8 @@ def register(app: typer.Typer) -> None:
         with Progress(console=console, disable=quiet or as_json or not console.is_terminal, transient=True) as progress:
             task = progress.add_task("evaluating", total=(4 if world else 2) * len(library.clips))
             report = run_evaluation(library, predictor, seed=seed, world=world,
-                                    progress=lambda d, t: progress.update(task, completed=d))
+                                    progress=lambda d, t: progress.update(task, completed=d),
+                                    jitter=load_jitter().scaled(jitter) if jitter > 0 else None)
         if as_json:
             typer.echo(json.dumps(report.to_dict(), indent=None, sort_keys=True))
             return
@@ -170,16 +179,19 @@ def register(app: typer.Typer) -> None:
             n = report.high_view_clips
             title += (f" + high-view {report.high_view_weights} "
                       f"({n.get('clean', 0)} / {n.get('noisy', 0)} clips clean / noisy)")
-        Console().print(_table(title, ROWS, report.clean, report.noisy))
+        noisy_label = f"detector noise + jitter ×{jitter:g}" if jitter > 0 else "detector noise"
+        if report.keypoint_window > 1:
+            title += f"; inputs smoothed over {report.keypoint_window} frames"
+        Console().print(_table(title, ROWS, report.clean, report.noisy, noisy_label))
         Console().print(_subset_table(report))
         if report.world_clean is not None:
             title = "world frame, as imported: widened cameras (pitch -20..60°, roll ±15°, off-centre), the whole video path"
-            Console().print(_table(title, WORLD_ROWS, report.world_clean, report.world_noisy))
+            Console().print(_table(title, WORLD_ROWS, report.world_clean, report.world_noisy, noisy_label))
         if per_clip:
             from rich.table import Table
 
             clips = Table(title="P-MPJPE per clip (mm), worst first")
-            for column in ("clip", "frames", "clean 2D", "detector noise"):
+            for column in ("clip", "frames", "clean 2D", noisy_label):
                 clips.add_column(column, justify="left" if column == "clip" else "right")
             for c in sorted(report.per_clip, key=lambda c: -c.pmpjpe_noisy_mm):
                 clips.add_row(c.name, str(c.frames), f"{c.pmpjpe_clean_mm:.1f}", f"{c.pmpjpe_noisy_mm:.1f}")

@@ -33,6 +33,7 @@ from . import (
     OutputOpt,
     QuietOpt,
     DepthMirrorOpt,
+    SmoothKeypointsOpt,
     RefineOpt,
     StartOpt,
     ThreadsOpt,
@@ -112,6 +113,7 @@ def keypoints(
     units: UnitsOpt = Units.cm,
     refine: RefineOpt = True,
     depth_mirror: DepthMirrorOpt = True,
+    smooth_keypoints: SmoothKeypointsOpt = True,
     foot_ik: FootIKOpt = True,
     floor_levels: FloorLevelsOpt = False,
     camera_space: CameraSpaceOpt = False,
@@ -174,7 +176,7 @@ def keypoints(
     def run_one(job: PL.Job, predictor: P.Predictor, reporter: Reporter) -> P.PipelineResult:
         return P.run_keypoints(job, kp, read_s, predictor, kopts, options, reporter)
 
-    run_jobs(jobs, run_one, weights, quiet, refine, high_view, depth_mirror)
+    run_jobs(jobs, run_one, weights, quiet, refine, high_view, depth_mirror, smooth_keypoints)
 
 
 def _scene_video_size(video: Path, size: tuple[int, int] | None) -> tuple[int, int]:

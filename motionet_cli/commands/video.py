@@ -30,6 +30,7 @@ from . import (
     OutputOpt,
     QuietOpt,
     DepthMirrorOpt,
+    SmoothKeypointsOpt,
     RefineOpt,
     SceneLinesOpt,
     StartOpt,
@@ -162,6 +163,7 @@ def video(
     units: UnitsOpt = Units.cm,
     refine: RefineOpt = True,
     depth_mirror: DepthMirrorOpt = True,
+    smooth_keypoints: SmoothKeypointsOpt = True,
     foot_ik: FootIKOpt = True,
     floor_levels: FloorLevelsOpt = False,
     camera_space: CameraSpaceOpt = False,
@@ -233,7 +235,7 @@ def video(
             return P.run_video_people(job, info, made, predictor, options, reporter, det.detect_fps)
         return P.run_video(job, info, made, rank, predictor, options, reporter, det.detect_fps, choose_first)
 
-    run_jobs(jobs, run_one, weights, quiet, refine, high_view, depth_mirror)
+    run_jobs(jobs, run_one, weights, quiet, refine, high_view, depth_mirror, smooth_keypoints)
 
 
 def parse_person(text: str | None) -> int | None:
