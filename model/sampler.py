@@ -12,6 +12,7 @@ import torch
 from . import camera as C
 from . import detector_jitter as DJ
 from . import detector_noise as DN
+from .keypoint_smoothing import smooth_keypoints
 from . import kinematics as K
 from . import quaternion as Q
 from . import skeleton as S
@@ -71,6 +72,10 @@ class SamplerConfig:
     # Drawn from a generator of its own, so a run with it sees the same cameras and poses as one
     # without it; None keeps older streams.
     jitter: DJ.DetectorJitter | None = None
+    # Frames of the smoothing inference gives the model inputs (`keypoint_smoothing`,
+    # `Predictor.keypoint_window`), applied to every sample's 2D after the simulated detector, so
+    # a network trained on it reads what it will be given; 0: the 2D as drawn. Draws nothing.
+    smooth_window: int = 0
 
 
 def retimed(rotations: np.ndarray, root: np.ndarray, contacts: np.ndarray, frames: int):
@@ -339,5 +344,8 @@ class Sampler:
             shaken = DJ.add_jitter(noisy.numpy(), conf, self.config.jitter, self.jitter_rng)
             noisy = torch.where(torch.tensor(~clean_mask)[:, None, None, None],
                                 torch.tensor(shaken, dtype=torch.float32), noisy)
+        if self.config.smooth_window > 1:
+            smoothed = [smooth_keypoints(noisy[b].numpy(), conf[b], self.config.smooth_window) for b in range(B)]
+            noisy = torch.tensor(np.stack(smoothed), dtype=torch.float32)
         noisy = noisy * (conf_t > 0)[..., None]
         return noisy, conf_t

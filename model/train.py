@@ -88,6 +88,13 @@ class TrainConfig:
     # Share of training windows whose upper body comes from another window
     # (`SamplerConfig.upper_body_swap_probability`); 0 keeps older sample streams.
     upper_body_swap: float = 0.0
+    # A real detector's frame-to-frame jitter on the noisy windows, this many times the measured
+    # level (`SamplerConfig.jitter`, `detector_jitter`); 0: the paper's noise only.
+    jitter: float = 0.0
+    # Every window's 2D smoothed over this many frames as inference smooths it
+    # (`SamplerConfig.smooth_window`), validation's too; 0: as drawn (networks trained before
+    # 2026-12-25).
+    smooth_window: int = 0
     joint_map: str | None = None  # a TOML/JSON joint map for every training and validation file
     strict: bool = False  # refuse on the first unusable mocap file instead of skipping it
     weights: L.LossWeights = field(default_factory=L.LossWeights)
@@ -273,7 +280,11 @@ class Trainer:
         if config.cameras not in cams:
             raise InputError(f"unknown training cameras {config.cameras!r} (use one of: {', '.join(cams)})")
         first, second = cams[config.cameras]
-        return SamplerConfig(camera=first, second_camera=second, upper_body_swap_probability=config.upper_body_swap)
+        from .detector_jitter import load_jitter
+
+        return SamplerConfig(camera=first, second_camera=second, upper_body_swap_probability=config.upper_body_swap,
+                             jitter=load_jitter().scaled(config.jitter) if config.jitter > 0 else None,
+                             smooth_window=config.smooth_window)
 
     def __init__(self, config: TrainConfig, reporter: Reporter | None = None,
                  library: MotionLibrary | None = None, val_library: MotionLibrary | None = None):
@@ -327,7 +338,8 @@ class Trainer:
         frames) can only come from clips at least that long: on the shared validation split
         that left 4 of the 57 clips, none of the short squats and lie-downs that carry the
         error, to choose best.pt by."""
-        cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0)
+        cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0,
+                            smooth_window=self.cfg.smooth_window)
         sampler = Sampler(self.val_library, cfg, seed=12345)
         return [sampler.sample_clip(clip, clean=True) for clip in self.val_library.clips]
 

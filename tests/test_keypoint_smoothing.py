@@ -148,3 +148,26 @@ def test_only_clips_that_shake_more_than_a_threshold_are_smoothed():
     np.testing.assert_array_equal(out, smooth_keypoints(shaky, conf, 7))
     assert smooth_if_shaky(shaky, conf, 1, 0.005)[2] is False  # the smoothing off
     assert smooth_if_shaky(shaky[:2], conf[:2], 7, 0.005)[1:] == (None, False)
+
+
+@pytest.mark.parametrize("clean", [True, False])
+def test_the_sampler_smooths_its_2d_as_inference_does(clean):
+    """`SamplerConfig.smooth_window`: the same draw as without it, then `smooth_keypoints`, so a
+    network trained on it reads what `Predictor.predict` hands it; `motionet train
+    --smooth-keypoints N` sets it (and `--jitter X` the jitter) for training and validation."""
+    from dataclasses import replace
+
+    from model.sampler import Sampler, SamplerConfig
+    from model.synthetic import walking_library
+    from model.train import TrainConfig, Trainer
+
+    lib = walking_library(clips=2, frames=80)
+    cfg = SamplerConfig(own_skeleton_probability=1.0)
+    plain = Sampler(lib, cfg, seed=4).sample_clip(lib.clips[1], clean=clean)
+    smoothed = Sampler(lib, replace(cfg, smooth_window=7), seed=4).sample_clip(lib.clips[1], clean=clean)
+    np.testing.assert_array_equal(smoothed.confidence.numpy(), plain.confidence.numpy())
+    expected = smooth_keypoints(plain.uv[0].numpy(), plain.confidence[0].numpy(), 7)
+    np.testing.assert_allclose(smoothed.uv[0].numpy(), expected, atol=1e-6)
+    made = Trainer.sampler_config(TrainConfig(data=("x",), out="y", jitter=1.0, smooth_window=7))
+    assert made.smooth_window == 7 and made.jitter is not None and made.jitter.sigma.max() > 0
+    assert Trainer.sampler_config(TrainConfig(data=("x",), out="y")).jitter is None

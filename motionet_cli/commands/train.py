@@ -164,6 +164,8 @@ def register(app: typer.Typer) -> None:
         ema: Annotated[float, typer.Option(metavar="DECAY", help="Keep a moving average of the weights with this decay per step, e.g. 0.999, and save, validate and export it (0: off).")] = 0.0,
         cameras: Annotated[str, typer.Option(metavar="default|wide|mixed|high", help="Random training cameras: default (elevation -10..30°, on the optical axis), wide (pitch -20..60°, roll ±15°, the performer anywhere in the frame: high and tilted cameras), mixed (each window one of the two, half and half), or high (wide's pitch 20..60° only: a high-view network).")] = "default",
         upper_body_swap: Annotated[float, typer.Option(metavar="P", help="Share of training windows whose spine, head and arms come from another window of the same length (new pose combinations; legs, root and contacts stay). 0: off.")] = 0.0,
+        jitter: Annotated[float, typer.Option(metavar="X", min=0.0, help="Shake the noisy windows' 2D from frame to frame as a real detector does, X times the measured level (model/detector_jitter.json); 0: the paper's noise only.")] = 0.0,
+        smooth_keypoints: Annotated[int, typer.Option("--smooth-keypoints", metavar="N", min=0, help="Smooth every window's 2D over N frames as `motionet video` smooths its keypoints (7), validation's too; 0: as drawn.")] = 0,
         gravity_input: Annotated[bool, typer.Option("--gravity-input", help="The network also reads the camera's up (input features version 3): in training the true up turned by a random error of about the gravity estimate's size, at inference the gravity network's estimate. --init-from a version-2 network starts from exactly its function.")] = False,
         precision: Annotated[str, typer.Option(metavar="fp32|bf16", help="Arithmetic of the training forward passes: bf16 autocasts the convolutions (weights, optimiser and losses stay fp32); faster on CPUs with AMX or AVX512-BF16 (1.2x over an hour measured); may be slower without.")] = "fp32",
         init_from: Annotated[Path | None, typer.Option("--init-from", metavar="FILE", help="Start from this checkpoint or weights file (fine-tune; with more --stages, grow it) instead of from scratch.", show_default=False)] = None,
@@ -213,6 +215,8 @@ def register(app: typer.Typer) -> None:
             raise CliError(f"--cameras must be default, wide, mixed or high, got {cameras!r}")
         if not 0.0 <= upper_body_swap <= 1.0:
             raise CliError(f"--upper-body-swap must be in [0, 1], got {upper_body_swap:g}")
+        if smooth_keypoints > 1 and (smooth_keypoints % 2 == 0 or smooth_keypoints < 3):
+            raise CliError(f"--smooth-keypoints must be 0 or an odd number of frames of at least 3, got {smooth_keypoints}")
         stage_dilations = _parse_dilations(dilations) if dilations is not None else None
         if stage_dilations is not None:
             stages = len(stage_dilations)
@@ -233,6 +237,7 @@ def register(app: typer.Typer) -> None:
             epochs=epochs, steps_per_epoch=steps_per_epoch, batch_size=batch_size, lr=lr,
             channels=channels, stages=stages, dilation_growth=dilation, dilations=stage_dilations, dropout=dropout, ema=ema,
             precision=precision, cameras=cameras, upper_body_swap=upper_body_swap,
+            jitter=jitter, smooth_window=smooth_keypoints,
             features=3 if gravity_input else 2, init_from=str(init_from) if init_from is not None else None, seed=seed, checkpoint_every=checkpoint_every,
             snapshot_every=snapshot_every,
             val_every=val_every, fps=fps, max_minutes=max_minutes, minutes=minutes,
