@@ -40,9 +40,19 @@ def seen_runs(seen: np.ndarray) -> list[tuple[int, int]]:
 
 def smooth_keypoints(uv: np.ndarray, confidence: np.ndarray, window: int, polyorder: int = 2) -> np.ndarray:
     """`uv (T, 17, 2)` Savitzky-Golay filtered in time over `window` frames (odd, > polyorder)
-    along every run of frames in which a joint is seen (`confidence (T, 17)` > 0). Frames where
-    a joint is missing keep their values. window 1 or less returns a copy."""
-    from scipy.signal import savgol_filter  # lazy: scipy.signal costs 0.7 s to import
+    along every run of frames in which a joint is seen (`confidence (T, 17)` > 0), as
+    `scipy.signal.savgol_filter(..., mode="interp")` filters each run. Frames where a joint is
+    missing keep their values, and so do runs shorter than the window. window 1 or less
+    returns a copy.
+
+    Vectorised by hand rather than one `savgol_filter` call per run: a clip with many short
+    gaps has thousands of runs (10 minutes with a gap every 50 frames: 4 s that way, against
+    milliseconds here). Frames whose whole window is seen take scipy's centre coefficients;
+    the first and last `window // 2` frames of each run take the polynomial fitted to the
+    run's first or last `window` frames, as "interp" does. `tests/test_keypoint_smoothing.py`
+    checks it against `savgol_filter` run by run."""
+    from scipy.ndimage import correlate1d, uniform_filter1d
+    from scipy.signal import savgol_coeffs  # lazy: scipy.signal costs 0.7 s to import
 
     uv = np.asarray(uv, dtype=np.float64)
     if uv.ndim != 3 or uv.shape[1:] != (S.NUM_JOINTS, 2) or np.shape(confidence) != uv.shape[:2]:
@@ -52,11 +62,29 @@ def smooth_keypoints(uv: np.ndarray, confidence: np.ndarray, window: int, polyor
         return out
     if window % 2 == 0 or window <= polyorder:
         raise ValueError(f"window must be odd and larger than polyorder, got {window} and {polyorder}")
+    T, half = uv.shape[0], window // 2
+    if T < window:
+        return out
     seen = np.asarray(confidence) > 0
+    # Frames whose whole window is seen: the filter is one correlation there.
+    whole = uniform_filter1d(seen.astype(np.float64), window, axis=0, mode="constant", cval=0.0) * window > window - 0.5
+    centre = correlate1d(uv, savgol_coeffs(window, polyorder, use="dot"), axis=0, mode="nearest")
+    out[whole] = centre[whole]
+    # The ends of each run: the least-squares polynomial through its first / last `window`
+    # frames, evaluated at the frames it ends with.
+    steps = np.arange(window, dtype=np.float64)
+    vander = np.vander(steps, polyorder + 1, increasing=True)
+    fit = np.linalg.pinv(vander)  # (polyorder + 1, window)
+    first, last = vander[:half] @ fit, vander[window - half:] @ fit  # (half, window) each
+    offsets = np.arange(window)
     for j in range(S.NUM_JOINTS):
-        for start, end in seen_runs(seen[:, j]):
-            if end - start >= window:
-                out[start:end, j] = savgol_filter(uv[start:end, j], window, polyorder, axis=0, mode="interp")
+        runs = np.array([(a, b) for a, b in seen_runs(seen[:, j]) if b - a >= window], dtype=np.int64).reshape(-1, 2)
+        if not len(runs):
+            continue
+        head = runs[:, :1] + offsets  # (runs, window) frames
+        tail = runs[:, 1:] - window + offsets
+        out[head[:, :half], j] = np.einsum("hw,nwc->nhc", first, uv[head, j])
+        out[tail[:, window - half:], j] = np.einsum("hw,nwc->nhc", last, uv[tail, j])
     return out
 
 

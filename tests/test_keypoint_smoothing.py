@@ -66,6 +66,26 @@ def test_missing_frames_are_neither_used_nor_changed():
     np.testing.assert_array_equal(smooth_keypoints(noisy, conf2, 5)[:3, 0], noisy[:3, 0])
 
 
+@pytest.mark.parametrize("window", [3, 5, 7, 9])
+def test_equals_scipy_savgol_run_by_run(window):
+    """The vectorised filter against scipy's `savgol_filter(mode="interp")` applied to each run
+    of seen frames on its own, with gaps at random and runs of every length."""
+    from scipy.signal import savgol_filter
+
+    rng = np.random.default_rng(window)
+    T = 300
+    uv = rng.standard_normal((T, 17, 2))
+    conf = (rng.random((T, 17)) > 0.06).astype(np.float64)
+    conf[:40, 3] = 1.0  # one long run at the clip's start, and one ending at its end
+    conf[-window:, 3] = 1.0
+    expected = uv.copy()
+    for j in range(17):
+        for start, end in seen_runs(conf[:, j] > 0):
+            if end - start >= window:
+                expected[start:end, j] = savgol_filter(uv[start:end, j], window, 2, axis=0, mode="interp")
+    np.testing.assert_allclose(smooth_keypoints(uv, conf, window), expected, atol=1e-12)
+
+
 def test_window_one_is_a_copy_and_bad_windows_are_refused():
     uv = parabola_track(10)
     conf = np.ones(uv.shape[:2])
