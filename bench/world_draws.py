@@ -28,7 +28,9 @@ import numpy as np
 
 # What must be equal for two runs to count as draws of one experiment.
 SAME_IN_EVERY_DRAW = ("clips", "frames", "clean", "fit", "gravity_weights", "high_view_weights", "focal_scale",
-                      "off_centre")
+                      "off_centre", "jitter")
+# Settings that runs written before they existed lack: read as these.
+SETTING_DEFAULTS = {"jitter": 0.0}
 # Per-variant numbers summarised (`world_eval.WorldMetrics` field names), with their labels.
 METRICS = (("lean_from_vertical_error_deg", "issue lean (°)"), ("torso_lean_error_deg", "strict lean (°)"),
            ("gravity_mpjpe_mm", "gravity-aligned MPJPE (mm)"), ("pmpjpe_mm", "P-MPJPE (mm)"),
@@ -51,14 +53,16 @@ def summarise(runs: list[dict]) -> dict:
     "mean", "sd"}, "heaviest": [...]}} over the variants every run has."""
     first = runs[0]
     for run in runs[1:]:
-        differ = [k for k in SAME_IN_EVERY_DRAW if run.get(k) != first.get(k)]
+        differ = [k for k in SAME_IN_EVERY_DRAW
+                  if run.get(k, SETTING_DEFAULTS.get(k)) != first.get(k, SETTING_DEFAULTS.get(k))]
         if differ:
             raise ValueError(f"runs differ in {', '.join(differ)}, not only in the seed")
     seeds = [run.get("seed") for run in runs]
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"two runs have the same seed: {seeds}")
     variants = [v for v in first["variants"] if all(v in run["variants"] for run in runs)]
-    out: dict = {"seeds": seeds, "clean": first.get("clean"), "clips": first.get("clips"), "variants": {}}
+    out: dict = {"seeds": seeds, "clean": first.get("clean"), "clips": first.get("clips"),
+                 "jitter": first.get("jitter", 0.0), "variants": {}}
     for v in variants:
         entry: dict = {}
         for key, _ in METRICS:

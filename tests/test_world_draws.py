@@ -79,3 +79,13 @@ def test_the_command_line_writes_the_summary(draws, tmp_path, capsys):
     assert "issue lean" in capsys.readouterr().out
     assert draws.main([str(tmp_path / "missing.json")]) == 2
     assert "missing.json" in capsys.readouterr().err
+
+
+def test_runs_with_and_without_the_jitter_are_not_pooled(draws):
+    """A run with a real detector's jitter (`--jitter`) is another experiment; a run written
+    before the setting existed reads as no jitter."""
+    old, new = _run(1, 4.0, (2.0, 20.0)), {**_run(2, 5.0, (3.0, 1.0)), "jitter": 0.0}
+    assert draws.summarise([old, new])["jitter"] == 0.0
+    with pytest.raises(ValueError, match="jitter"):
+        draws.summarise([old, {**_run(3, 3.0, (1.0, 1.0)), "jitter": 1.0}])
+    assert draws.summarise([{**old, "jitter": 1.0}, {**new, "jitter": 1.0}])["jitter"] == 1.0
