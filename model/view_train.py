@@ -48,6 +48,12 @@ class ViewTrainConfig:
     upper_body_swap: float = 0.0
     # Playback speeds the windows are drawn at (`SamplerConfig.tempo`); None: as recorded.
     tempo: tuple[float, float] | None = None
+    # A real detector's jitter on the noisy windows, this many times the measured level
+    # (`SamplerConfig.jitter`); 0: the paper's noise only.
+    jitter: float = 0.0
+    # Every window's 2D smoothed over this many frames as inference smooths it
+    # (`SamplerConfig.smooth_window`), the validation score's too; 0: as drawn.
+    smooth_window: int = 0
 
 
 def rectified(batch: Batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -66,12 +72,17 @@ def rectified(batch: Batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
 
 def _sampler(library: MotionLibrary, cameras: C.CameraRanges, seed: int, evaluation: bool = False,
              hold_probability: float = 0.0, upper_body_swap: float = 0.0,
-             tempo: tuple[float, float] | None = None) -> Sampler:
+             tempo: tuple[float, float] | None = None, jitter: float = 0.0, smooth_window: int = 0) -> Sampler:
+    from .detector_jitter import load_jitter
+
+    shake = load_jitter().scaled(jitter) if jitter > 0 else None
     if evaluation:  # fixed, unaugmented skeletons: each clip as recorded
-        cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0, camera=cameras)
+        cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0, camera=cameras,
+                            jitter=shake, smooth_window=smooth_window)
     else:
         cfg = SamplerConfig(camera=cameras, hold_probability=hold_probability,
-                            upper_body_swap_probability=upper_body_swap, tempo=tempo)
+                            upper_body_swap_probability=upper_body_swap, tempo=tempo, jitter=shake,
+                            smooth_window=smooth_window)
     return Sampler(library, cfg, seed=seed)
 
 
@@ -90,12 +101,14 @@ def fit_feature_statistics(net: ViewNet, sampler: Sampler, batches: int = 8, bat
 
 @torch.no_grad()
 def score_gravity(net: GravityNet, library: MotionLibrary, cameras: C.CameraRanges = C.WIDE_CAMERAS,
-          seed: int = 2020, clean: bool = False, flip: bool = True) -> dict:
+          seed: int = 2020, clean: bool = False, flip: bool = True, jitter: float = 0.0,
+          smooth_window: int = 0) -> dict:
     """Gravity error over every clip of `library`, each seen once by a seeded random camera:
-    median and mean angle (degrees) between estimated and true up, and pitch and roll errors."""
+    median and mean angle (degrees) between estimated and true up, and pitch and roll errors.
+    jitter, smooth_window: the 2D shaken and smoothed as `SamplerConfig` does (0: neither)."""
     from .gravity import estimate_gravity
 
-    sampler = _sampler(library, cameras, seed, evaluation=True)
+    sampler = _sampler(library, cameras, seed, evaluation=True, jitter=jitter, smooth_window=smooth_window)
     angles, pitch_err, roll_err = [], [], []
     for clip in library.clips:
         batch = sampler.sample_clip(clip, clean=clean)
@@ -115,13 +128,13 @@ def score_gravity(net: GravityNet, library: MotionLibrary, cameras: C.CameraRang
 
 @torch.no_grad()
 def score_contacts(net: ContactNet, library: MotionLibrary, cameras: C.CameraRanges = C.WIDE_CAMERAS,
-                   seed: int = 2020, clean: bool = False) -> dict:
+                   seed: int = 2020, clean: bool = False, jitter: float = 0.0, smooth_window: int = 0) -> dict:
     """Contact F1 per foot (p > 0.5, `world_eval.f1`) over every clip of `library`, each seen once
     by a seeded random camera (the cameras `world_eval.evaluate_world` uses with this seed),
     and the share of frames in contact, labelled and predicted."""
     from .world_eval import f1
 
-    sampler = _sampler(library, cameras, seed, evaluation=True)
+    sampler = _sampler(library, cameras, seed, evaluation=True, jitter=jitter, smooth_window=smooth_window)
     said, truth = [], []
     for clip in library.clips:
         batch = sampler.sample_clip(clip, clean=clean)
@@ -190,7 +203,8 @@ def train(library: MotionLibrary, out: Path, config: ViewTrainConfig = ViewTrain
     torch.manual_seed(config.seed)
     hold = task.hold_probability if config.hold_probability is None else config.hold_probability
     sampler = _sampler(library, config.cameras, config.seed, hold_probability=hold,
-                       upper_body_swap=config.upper_body_swap, tempo=config.tempo)
+                       upper_body_swap=config.upper_body_swap, tempo=config.tempo, jitter=config.jitter,
+                       smooth_window=config.smooth_window)
     net = task.net(net_config)
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=1e-4)
     step, elapsed = 0, 0.0
@@ -246,9 +260,10 @@ def train(library: MotionLibrary, out: Path, config: ViewTrainConfig = ViewTrain
     metadata = {"task": task.name, "steps": step, "minutes": elapsed / 60, "cameras": repr(config.cameras),
                 "hold_probability": hold, "upper_body_swap": config.upper_body_swap,
                 "tempo": list(config.tempo) if config.tempo else None, "init_from": str(init_from) if init_from else None,
+                "jitter": config.jitter, "smooth_window": config.smooth_window,
                 "training_clips": len(library.clips), "training_frames": library.num_frames}
     if val_library is not None:
-        metadata["validation"] = task.score(net, val_library)
+        metadata["validation"] = task.score(net, val_library, smooth_window=config.smooth_window)
         log(json.dumps(metadata["validation"]))
     task.save(net, out / task.weights_name, metadata)
     (out / "history.json").write_text(json.dumps(history))
@@ -282,7 +297,17 @@ def main(argv: list[str] | None = None) -> None:
                     help="share of windows whose spine, head and arms come from a second window (default 0)")
     ap.add_argument("--tempo", default=None, metavar="SLOWEST,FASTEST",
                     help="play the windows at speeds drawn log-uniform in this range, e.g. 0.8,1.25 (default: as recorded)")
+    ap.add_argument("--jitter", type=float, default=0.0, metavar="X",
+                    help="shake the noisy windows' 2D as a real detector does, X times the measured level "
+                         "(model/detector_jitter.json; default 0: the paper's noise only)")
+    ap.add_argument("--smooth-keypoints", type=int, default=0, metavar="N",
+                    help="smooth every window's 2D over N frames as inference smooths it (7), and the validation "
+                         "score's too (default 0: as drawn)")
     a = ap.parse_args(argv)
+    if a.jitter < 0:
+        ap.error(f"--jitter must be 0 or more, got {a.jitter:g}")
+    if a.smooth_keypoints > 1 and a.smooth_keypoints % 2 == 0:
+        ap.error(f"--smooth-keypoints must be 0 or an odd number of frames, got {a.smooth_keypoints}")
     if not 0.0 <= a.upper_body_swap <= 1.0:
         ap.error(f"--upper-body-swap must lie in [0, 1], got {a.upper_body_swap:g}")
     tempo = None
@@ -299,7 +324,8 @@ def main(argv: list[str] | None = None) -> None:
     val = build_library([Path(p) for p in a.val], cache_dir=cache) if a.val else None
     task = TASKS[a.task]
     cfg = ViewTrainConfig(steps=a.steps, batch_size=a.batch_size, lr=a.lr, minutes=a.minutes, seed=a.seed,
-                          hold_probability=a.hold_probability, upper_body_swap=a.upper_body_swap, tempo=tempo)
+                          hold_probability=a.hold_probability, upper_body_swap=a.upper_body_swap, tempo=tempo,
+                          jitter=a.jitter, smooth_window=a.smooth_keypoints)
     train(lib, Path(a.out), cfg, ViewNetConfig(channels=a.channels, dilations=tuple(int(d) for d in a.dilations.split(",")),
                                                features=a.features),
           resume=a.resume, val_library=val,

@@ -191,3 +191,22 @@ def test_the_sampler_smooths_its_2d_as_inference_does(clean):
     made = Trainer.sampler_config(TrainConfig(data=("x",), out="y", jitter=1.0, smooth_window=7))
     assert made.smooth_window == 7 and made.jitter is not None and made.jitter.sigma.max() > 0
     assert Trainer.sampler_config(TrainConfig(data=("x",), out="y")).jitter is None
+
+
+def test_view_training_and_its_scores_read_the_2d_as_inference_does(capsys):
+    """`python -m model.view_train --jitter X --smooth-keypoints N`: the training sampler and
+    the validation score's sampler both shake and smooth (the score's jitter only when asked)."""
+    from model import view_train as VT
+    from model.synthetic import walking_library
+
+    lib = walking_library(1, 60, seed=0)
+    cameras = VT.ViewTrainConfig().cameras
+    train = VT._sampler(lib, cameras, seed=0, jitter=1.0, smooth_window=7).config
+    assert train.smooth_window == 7 and train.jitter is not None
+    score = VT._sampler(lib, cameras, seed=0, evaluation=True, smooth_window=7).config
+    assert score.smooth_window == 7 and score.jitter is None
+    assert VT._sampler(lib, cameras, seed=0).config.smooth_window == 0
+    for bad in (["--smooth-keypoints", "4"], ["--jitter", "-1"]):
+        with pytest.raises(SystemExit) as e:
+            VT.main(["--data", "nowhere", "--out", "nowhere", *bad])
+        assert e.value.code == 2 and bad[0] in capsys.readouterr().err
