@@ -42,10 +42,11 @@ REAL_JITTER = (0.00634, 0.00878)  # OpenPose example, BlazePose on the Sports2D 
 MEDIAN_PER_SIGMA = float(np.sqrt(1.5) * np.sqrt(2.0 * np.log(2.0)))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class DetectorJitter:
     """White 2D jitter per joint: sigma `(17,)`, standard deviation per image axis as a
-    fraction of the person's height in the image (0.005 = 5 per mille)."""
+    fraction of the person's height in the image (0.005 = 5 per mille). Compared and hashed by
+    value, so a `SamplerConfig` holding one still compares and hashes."""
 
     sigma: np.ndarray
     source: str = ""
@@ -55,6 +56,13 @@ class DetectorJitter:
         if sigma.shape != (S.NUM_JOINTS,) or not np.all(np.isfinite(sigma)) or np.any(sigma < 0):
             raise ValueError(f"DetectorJitter.sigma must be 17 finite numbers >= 0, got {self.sigma}")
         object.__setattr__(self, "sigma", sigma)
+
+    def __eq__(self, other: object) -> bool:
+        return (isinstance(other, DetectorJitter) and np.array_equal(self.sigma, other.sigma)
+                and self.source == other.source)
+
+    def __hash__(self) -> int:
+        return hash((self.sigma.tobytes(), self.source))
 
     def scaled(self, factor: float) -> "DetectorJitter":
         """The same jitter `factor` times as strong (for a sweep of detector quality)."""

@@ -138,3 +138,12 @@ def test_clip_jitter_is_the_median_over_joints():
     assert DJ.clip_jitter(flat) is None
     points[..., 2] = 0.0
     assert DJ.clip_jitter(points) is None
+
+
+def test_jitters_and_configs_holding_them_compare_by_value():
+    from model.sampler import SamplerConfig
+
+    a, b = DJ.load_jitter(), DJ.load_jitter()
+    assert a == b and hash(a) == hash(b) and a != a.scaled(2.0)
+    assert SamplerConfig(jitter=a) == SamplerConfig(jitter=b)
+    assert len({SamplerConfig(jitter=a), SamplerConfig(jitter=b), SamplerConfig()}) == 2
