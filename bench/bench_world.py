@@ -78,7 +78,7 @@ import common  # noqa: E402  (puts the repository on sys.path)
 from common import _cpu_model as cpu_name  # noqa: E402
 from model import camera as C  # noqa: E402
 from model.contact_net import load_contacts  # noqa: E402
-from model.detector_jitter import load_jitter  # noqa: E402
+from model.detector_jitter import measured_jitter  # noqa: E402
 from model.gravity import load_gravity  # noqa: E402
 from model.inference import load_predictor  # noqa: E402
 from model.keypoint_definition import TorsoOffsets  # noqa: E402
@@ -154,7 +154,7 @@ def main() -> None:
     results = {"cpu": cpu_name(), "clips": len(lib.clips), "frames": lib.num_frames, "clean": not a.noisy, "seed": a.seed, "fit": a.fit,
                "gravity_weights": a.gravity, "contact_weights": a.contacts, "high_view_weights": a.high_view,
                "torso_offsets": a.torso_offsets, "focal_scale": list(cameras.focal_scale), "off_centre": list(cameras.off_centre), "variants": {}}
-    jitter = load_jitter().scaled(a.jitter) if a.jitter else None
+    jitter = measured_jitter(a.jitter)
     if jitter is not None and not a.noisy:
         ap.error("--jitter adds to the simulated detector noise: give --noisy too")
     results["jitter"] = a.jitter

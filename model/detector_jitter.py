@@ -155,6 +155,12 @@ def add_jitter(uv: np.ndarray, confidence: np.ndarray, jitter: DetectorJitter,
     return out
 
 
+def measured_jitter(scale: float, path: Path = DEFAULT_PATH) -> DetectorJitter | None:
+    """The shipped fit `scale` times as strong (1: as measured), or None for a scale of 0: the
+    option every trainer and benchmark reads (`--jitter X`)."""
+    return load_jitter(path).scaled(scale) if scale > 0 else None
+
+
 def save_jitter(jitter: DetectorJitter, path: Path = DEFAULT_PATH) -> None:
     """Write `jitter` as JSON, atomically."""
     write_text_atomic(Path(path), json.dumps(jitter.to_dict(), indent=1) + "\n")

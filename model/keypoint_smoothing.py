@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import skeleton as S
+from .mask_runs import true_runs
 
 # Real detectors shake each joint from frame to frame 2-3 times more than the detector model the
 # networks were trained with (`model.detector_jitter`). Smoothing the model inputs over 7 frames
@@ -29,13 +30,6 @@ WINDOW_FRAMES = 7
 # mille (between the training 2D's 95th percentile, 4.9, and the real clips' 6.3-8.8) lost the
 # gain smoothing gave the paper's noisy 2D on the training subjects (RESULTS 42d), so all are.
 SMOOTH_ABOVE = 0.0
-
-
-def seen_runs(seen: np.ndarray) -> list[tuple[int, int]]:
-    """Start and end (exclusive) of each run of True in `seen (T,)`."""
-    seen = np.asarray(seen, dtype=bool)
-    edges = np.diff(np.concatenate([[0], seen.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist()))
 
 
 def smooth_keypoints(uv: np.ndarray, confidence: np.ndarray, window: int, polyorder: int = 2) -> np.ndarray:
@@ -78,11 +72,12 @@ def smooth_keypoints(uv: np.ndarray, confidence: np.ndarray, window: int, polyor
     first, last = vander[:half] @ fit, vander[window - half:] @ fit  # (half, window) each
     offsets = np.arange(window)
     for j in range(S.NUM_JOINTS):
-        runs = np.array([(a, b) for a, b in seen_runs(seen[:, j]) if b - a >= window], dtype=np.int64).reshape(-1, 2)
-        if not len(runs):
+        starts, ends = true_runs(seen[:, j])
+        long = ends - starts >= window
+        if not long.any():
             continue
-        head = runs[:, :1] + offsets  # (runs, window) frames
-        tail = runs[:, 1:] - window + offsets
+        head = starts[long, None] + offsets  # (runs, window) frames
+        tail = ends[long, None] - window + offsets
         out[head[:, :half], j] = np.einsum("hw,nwc->nhc", first, uv[head, j])
         out[tail[:, window - half:], j] = np.einsum("hw,nwc->nhc", last, uv[tail, j])
     return out

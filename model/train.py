@@ -280,10 +280,10 @@ class Trainer:
         if config.cameras not in cams:
             raise InputError(f"unknown training cameras {config.cameras!r} (use one of: {', '.join(cams)})")
         first, second = cams[config.cameras]
-        from .detector_jitter import load_jitter
+        from .detector_jitter import measured_jitter
 
         return SamplerConfig(camera=first, second_camera=second, upper_body_swap_probability=config.upper_body_swap,
-                             jitter=load_jitter().scaled(config.jitter) if config.jitter > 0 else None,
+                             jitter=measured_jitter(config.jitter),
                              smooth_window=config.smooth_window)
 
     def __init__(self, config: TrainConfig, reporter: Reporter | None = None,

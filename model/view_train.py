@@ -73,9 +73,9 @@ def rectified(batch: Batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
 def _sampler(library: MotionLibrary, cameras: C.CameraRanges, seed: int, evaluation: bool = False,
              hold_probability: float = 0.0, upper_body_swap: float = 0.0,
              tempo: tuple[float, float] | None = None, jitter: float = 0.0, smooth_window: int = 0) -> Sampler:
-    from .detector_jitter import load_jitter
+    from .detector_jitter import measured_jitter
 
-    shake = load_jitter().scaled(jitter) if jitter > 0 else None
+    shake = measured_jitter(jitter)
     if evaluation:  # fixed, unaugmented skeletons: each clip as recorded
         cfg = SamplerConfig(own_skeleton_probability=1.0, bone_scale=(1.0, 1.0), mirror_probability=0.0, camera=cameras,
                             jitter=shake, smooth_window=smooth_window)

@@ -7,7 +7,13 @@ import numpy as np
 import pytest
 
 from model import detector_jitter as DJ
-from model.keypoint_smoothing import WINDOW_FRAMES, seen_runs, smooth_if_shaky, smooth_keypoints
+from model.keypoint_smoothing import WINDOW_FRAMES, smooth_if_shaky, smooth_keypoints
+from model.mask_runs import true_runs
+
+
+def seen_runs(seen: np.ndarray) -> list[tuple[int, int]]:
+    """`true_runs` as (start, end) pairs."""
+    return [(int(a), int(b)) for a, b in zip(*true_runs(seen))]
 
 
 def parabola_track(T: int = 60) -> np.ndarray:

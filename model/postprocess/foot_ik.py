@@ -28,6 +28,7 @@ from scipy.spatial.transform import Rotation
 
 from .. import quaternion as Q
 from .. import skeleton as S
+from ..mask_runs import true_runs as contact_runs  # runs of contact frames: (starts, ends)
 from ..motion import Motion
 
 # (hip, knee, ankle) joint indices and the contact column of each leg, in `contacts` order.
@@ -79,13 +80,6 @@ class FootIKReport:
 
 
 # ---------------------------------------------------------------- contact intervals
-
-
-def contact_runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Runs of True in a `(T,)` bool mask: `starts (K,)` and exclusive `ends (K,)` frame indices."""
-    m = np.concatenate([[0], np.asarray(mask, dtype=np.int8), [0]])
-    d = np.diff(m)
-    return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
 
 
 def _mask_from_runs(T: int, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:

@@ -134,7 +134,7 @@ def register(app: typer.Typer) -> None:
         import torch
         from rich.console import Console
 
-        from model.detector_jitter import load_jitter
+        from model.detector_jitter import measured_jitter
         from model.evaluate import evaluate as run_evaluation
         from model.inference import load_predictor
         from model.library import build_library
@@ -169,7 +169,7 @@ def register(app: typer.Typer) -> None:
             task = progress.add_task("evaluating", total=(4 if world else 2) * len(library.clips))
             report = run_evaluation(library, predictor, seed=seed, world=world,
                                     progress=lambda d, t: progress.update(task, completed=d),
-                                    jitter=load_jitter().scaled(jitter) if jitter > 0 else None)
+                                    jitter=measured_jitter(jitter))
         if as_json:
             typer.echo(json.dumps(report.to_dict(), indent=None, sort_keys=True))
             return
